@@ -1,0 +1,1 @@
+"""Subcommands of the ``egonemo`` CLI, one module each (see :mod:`egonemo.cli`)."""

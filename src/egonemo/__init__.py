@@ -10,6 +10,7 @@ from importlib.metadata import PackageNotFoundError, version
 from egonemo.config import ConfigError, load_config
 from egonemo.errors import DataError, EgonemoError
 from egonemo.mixture import SWGMM, Modes
+from egonemo.model.estimator import MoDEstimator
 
 try:
     __version__ = version("egonemo")
@@ -21,6 +22,7 @@ __all__ = [
     "ConfigError",
     "DataError",
     "EgonemoError",
+    "MoDEstimator",
     "Modes",
     "__version__",
     "load_config",

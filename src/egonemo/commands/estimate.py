@@ -1,0 +1,131 @@
+"""``egonemo estimate``: one LiDAR scan → its map of dynamics, written as CLiFF CSV or npz.
+
+The map is exported on a square grid of positions centred on the sensor (the central 10 m
+with 0.5 m steps by default). CSV rows are CLiFF-map's columns (``x, y, θ, ρ, c_θθ, c_θρ,
+c_ρθ, c_ρρ, w, motion_ratio, observation_ratio``; angle-first covariance), one per component
+and position, with the predicted frequency score as ``observation_ratio`` (1 for a model
+without a frequency head) and ``motion_ratio`` 1. The npz holds the same mixtures as arrays.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from egonemo.commands._common import add_config_arguments, resolve_config
+from egonemo.errors import DataError, EgonemoError
+
+CLIFF_HEADER = "x,y,theta,rho,c_tt,c_tr,c_rt,c_rr,w,motion_ratio,observation_ratio"
+
+
+@dataclass(frozen=True)
+class EstimateConfig:
+    """Settings of ``egonemo estimate``."""
+
+    device: str = "auto"
+    """Where the model runs: ``auto`` (CUDA if available), ``cpu``, ``cuda``, ``cuda:1``…"""
+    region_m: float = 10.0
+    """Side of the exported square of positions, centred on the sensor, metres."""
+    step_m: float = 0.5
+    """Spacing of the exported positions (they are the centres of step_m cells), metres."""
+    format: str = "csv"
+    """``csv`` (CLiFF-map rows) or ``npz`` (arrays)."""
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    parser = sub.add_parser("estimate", help="predict the map of dynamics of one LiDAR scan")
+    parser.add_argument("--checkpoint", required=True, metavar="C", help="trained checkpoint")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument(
+        "--scan", metavar="FILE.pcd", help="a PCD scan already in the base frame (x, y, z[, i])"
+    )
+    source.add_argument("--data", metavar="D", help="a dataset root (with --seq and --frame)")
+    parser.add_argument("--seq", metavar="S", help="sequence name within --data")
+    parser.add_argument("--frame", metavar="F", type=int, help="frame index within --seq")
+    parser.add_argument("--out", required=True, metavar="FILE", help="output file")
+    parser.add_argument("--format", choices=("csv", "npz"), help="output format (default csv)")
+    parser.add_argument("--device", help="auto, cpu, cuda, …")
+    add_config_arguments(parser)
+    parser.set_defaults(run=run)
+
+
+def read_pcd_base_frame(path: Path) -> np.ndarray:
+    """``(N, 4)`` float32 x, y, z, intensity from a PCD (intensity 0 if the file has none).
+
+    A stop-gap reader: the dataset readers' loader replaces it at merge (it also handles
+    JRDB's per-sensor frames; this one expects points already in the base frame).
+    """
+    from pypcd4 import PointCloud
+
+    if not path.is_file():
+        raise DataError(f"scan {path} does not exist")
+    try:
+        cloud = PointCloud.from_path(path)
+    except Exception as err:  # pypcd4 raises several kinds for a bad header or body
+        raise DataError(f"scan {path} is not a readable PCD file: {err}") from err
+    fields = tuple(cloud.fields)
+    if not {"x", "y", "z"} <= set(fields):
+        raise DataError(f"scan {path} has fields {fields}; expected x, y, z (and intensity)")
+    xyz = cloud.numpy(("x", "y", "z")).astype(np.float32)
+    if "intensity" in fields:
+        intensity = cloud.numpy(("intensity",)).astype(np.float32)
+    else:
+        intensity = np.zeros((len(xyz), 1), dtype=np.float32)
+    return np.concatenate([xyz, intensity], axis=1)
+
+
+def export_grid(region_m: float, step_m: float) -> np.ndarray:
+    """``(M, 2)`` centres of the ``step_m`` cells of the square ``region_m`` around the sensor."""
+    n = round(region_m / step_m)
+    if n < 1 or abs(n * step_m - region_m) > 1e-9:
+        raise EgonemoError(f"region_m={region_m} must be a positive multiple of step_m={step_m}")
+    c = -0.5 * region_m + (np.arange(n) + 0.5) * step_m
+    xx, yy = np.meshgrid(c, c, indexing="xy")
+    return np.column_stack([xx.ravel(), yy.ravel()])
+
+
+def run(args: argparse.Namespace) -> int:
+    from egonemo.config import config_to_yaml
+    from egonemo.model.estimator import MoDEstimator
+
+    cfg = resolve_config(EstimateConfig, args, flags=("device", "format"))
+    if cfg.format not in ("csv", "npz"):
+        raise EgonemoError(f"format must be csv or npz, got {cfg.format!r}")
+    if args.data is not None:
+        raise EgonemoError(
+            "--data/--seq/--frame needs the dataset readers, which are not part of this build "
+            "yet; export the scan in the base frame as a PCD and pass --scan"
+        )
+    points = read_pcd_base_frame(Path(args.scan))
+    estimator = MoDEstimator.from_checkpoint(args.checkpoint, device=cfg.device)
+    field = estimator.estimate(points)
+    xy = export_grid(cfg.region_m, cfg.step_m)
+    mix = field.query(xy)
+    has_freq = estimator.model.frequency_head is not None
+    freq = field.frequency(xy) if has_freq else np.ones(len(xy))
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if cfg.format == "csv":
+        rows = mix.to_cliff_rows(xy, motion_ratio=1.0, observation_ratio=freq)
+        np.savetxt(out, rows, delimiter=",", header=CLIFF_HEADER, comments="", fmt="%.6g")
+    else:
+        arrays = mix.to_numpy()
+        np.savez_compressed(
+            out,
+            xy=xy,
+            weights=arrays.weights,
+            mean_speed_mps=arrays.mean_speed_mps,
+            mean_heading_rad=arrays.mean_heading_rad,
+            cov=arrays.cov,
+            frequency=freq,
+            frequency_map=field.frequency_map().cpu().numpy() if has_freq else np.zeros((0, 0)),
+            model_config=np.array(config_to_yaml(estimator.config)),
+        )
+    print(
+        f"wrote {out}: {len(xy)} positions x K={mix.num_components} components "
+        f"({len(points)} points in, device {estimator.device})"
+    )
+    return 0

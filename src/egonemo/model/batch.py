@@ -1,0 +1,106 @@
+"""The record a training step consumes: B scans, their motion samples and frequency targets.
+
+:func:`collate` pads per-scan samples (:class:`ScanSample`) into a :class:`Batch`; a torch
+``DataLoader`` can use it as ``collate_fn``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+
+@dataclass(frozen=True)
+class Batch:
+    """B training (or evaluation) scans with their targets, all in each scan's base frame.
+
+    Motion samples are padded to the longest scan's M; ``motion_mask`` marks the real ones.
+    """
+
+    points: Sequence[Tensor] | None
+    """B clouds ``(N_b, 3|4)`` x, y, z[, intensity]; or None when ``occupancy`` is given."""
+    occupancy: Tensor | None
+    """``(B, 1, H, W)`` occupancy images for ``input: occupancy`` models (else None: such a
+    model then builds them from ``points``)."""
+    motion_xy: Tensor
+    """``(B, M, 2)`` motion sample positions, metres."""
+    motion_speed_mps: Tensor
+    """``(B, M)`` speeds."""
+    motion_heading_rad: Tensor
+    """``(B, M)`` headings in [0, 2π), counter-clockwise from the base +x axis."""
+    motion_mask: Tensor
+    """``(B, M)`` bool, True for real samples."""
+    frequency_score: Tensor | None = None
+    """``(B, H, W)`` target frequency s ∈ [0, 1] on the BEV grid (needed by frequency losses)."""
+    visible: Tensor | None = None
+    """``(B, H, W)`` bool visibility mask m (needed by the PU and PNi losses)."""
+
+    def to(self, device: torch.device | str) -> Batch:
+        """The same batch on ``device``."""
+
+        def move(t: Tensor | None) -> Tensor | None:
+            return None if t is None else t.to(device)
+
+        return Batch(
+            points=None if self.points is None else [p.to(device) for p in self.points],
+            occupancy=move(self.occupancy),
+            motion_xy=self.motion_xy.to(device),
+            motion_speed_mps=self.motion_speed_mps.to(device),
+            motion_heading_rad=self.motion_heading_rad.to(device),
+            motion_mask=self.motion_mask.to(device),
+            frequency_score=move(self.frequency_score),
+            visible=move(self.visible),
+        )
+
+
+@dataclass(frozen=True)
+class ScanSample:
+    """One scan and its targets, in its base frame, as a dataset yields it."""
+
+    points: Tensor
+    """``(N, 3|4)`` float x, y, z[, intensity]."""
+    motion: Tensor
+    """``(M, 4)`` motion samples: x, y (m), speed (m/s), heading (rad, [0, 2π))."""
+    frequency_score: Tensor | None = None
+    """``(H, W)`` target frequency s ∈ [0, 1] on the BEV grid."""
+    visible: Tensor | None = None
+    """``(H, W)`` bool visibility mask m."""
+    occupancy: Tensor | None = None
+    """``(1, H, W)`` occupancy image, for occupancy-input models (else built from points)."""
+
+
+def collate(samples: Sequence[ScanSample]) -> Batch:
+    """Stack scans into a :class:`Batch`, padding motion samples to the longest scan."""
+    if not samples:
+        raise ValueError("cannot collate an empty list of scans")
+    b = len(samples)
+    m = max(len(s.motion) for s in samples)
+    motion = torch.zeros(b, m, 4, dtype=torch.float32)
+    mask = torch.zeros(b, m, dtype=torch.bool)
+    for i, s in enumerate(samples):
+        if s.motion.ndim != 2 or s.motion.shape[1] != 4:
+            raise ValueError(f"scan {i}: motion must be (M, 4), got {tuple(s.motion.shape)}")
+        motion[i, : len(s.motion)] = s.motion
+        mask[i, : len(s.motion)] = True
+
+    def stack(name: str) -> Tensor | None:
+        values = [getattr(s, name) for s in samples]
+        if all(v is None for v in values):
+            return None
+        if any(v is None for v in values):
+            raise ValueError(f"some scans have {name} and some do not")
+        return torch.stack(values)
+
+    return Batch(
+        points=[s.points for s in samples],
+        occupancy=stack("occupancy"),
+        motion_xy=motion[..., :2],
+        motion_speed_mps=motion[..., 2],
+        motion_heading_rad=motion[..., 3],
+        motion_mask=mask,
+        frequency_score=stack("frequency_score"),
+        visible=stack("visible"),
+    )

@@ -1,0 +1,225 @@
+"""The inference API: a trained EgoNeMo turns one LiDAR scan into a :class:`MoDField`.
+
+    est = MoDEstimator.from_checkpoint("runs/ours/last.ckpt", device="cpu")
+    field = est.estimate(points)                  # (N, 3|4) in the scan's base frame
+    field.log_prob(xy, speed, heading)            # (M,) numpy
+
+A checkpoint is a ``torch.save`` dict (loaded with ``weights_only=True``, so it holds only
+tensors and plain data)::
+
+    format: "egonemo-checkpoint", format_version: 1, egonemo_version: str,
+    state_dict: the EgoNeMo weights, config: config_to_dict(EgoNeMoConfig),
+    config_hash: str, seed: int, step: int, data_manifest_hash: str | None
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import torch
+from torch import Tensor
+
+from egonemo.config import (
+    ConfigError,
+    atomic_write_bytes,
+    config_from_dict,
+    config_hash,
+    config_to_dict,
+)
+from egonemo.errors import EgonemoError
+from egonemo.mixture import SWGMM
+from egonemo.model.bev import BEVGrid, bilinear_sample
+from egonemo.model.network import EgoNeMo
+from egonemo.model.presets import EgoNeMoConfig
+
+CHECKPOINT_FORMAT = "egonemo-checkpoint"
+CHECKPOINT_VERSION = 1
+_REQUIRED_KEYS = ("format", "format_version", "state_dict", "config", "seed", "step")
+
+
+class CheckpointError(EgonemoError, ValueError):
+    """A checkpoint file that is missing, corrupt or not an egonemo checkpoint."""
+
+
+def save_checkpoint(
+    path: str | os.PathLike[str],
+    model: EgoNeMo,
+    config: EgoNeMoConfig,
+    *,
+    seed: int,
+    step: int,
+    data_manifest_hash: str | None = None,
+) -> None:
+    """Write a self-describing checkpoint atomically (a reader never sees half a file)."""
+    from egonemo import __version__
+
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "format_version": CHECKPOINT_VERSION,
+        "egonemo_version": __version__,
+        "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        "config": config_to_dict(config),
+        "config_hash": config_hash(config),
+        "seed": int(seed),
+        "step": int(step),
+        "data_manifest_hash": data_manifest_hash,
+    }
+    buffer = io.BytesIO()
+    torch.save(payload, buffer)
+    atomic_write_bytes(Path(path), buffer.getvalue())
+
+
+def load_checkpoint(path: str | os.PathLike[str]) -> tuple[dict[str, Any], EgoNeMoConfig]:
+    """The checkpoint dict and its resolved config, validated; raises :class:`CheckpointError`."""
+    source = Path(path)
+    if not source.is_file():
+        raise CheckpointError(f"checkpoint {source} does not exist (or is not a file)")
+    try:
+        payload = torch.load(source, map_location="cpu", weights_only=True)
+    except Exception as err:  # torch raises many kinds for a truncated or foreign file
+        raise CheckpointError(
+            f"checkpoint {source} cannot be read ({type(err).__name__}: {err}); is it a "
+            "complete file written by egonemo?"
+        ) from err
+    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"{source} is not an egonemo checkpoint (no format marker)")
+    missing = [k for k in _REQUIRED_KEYS if k not in payload]
+    if missing:
+        raise CheckpointError(f"checkpoint {source} lacks the keys {', '.join(missing)}")
+    if payload["format_version"] != CHECKPOINT_VERSION:
+        raise CheckpointError(
+            f"checkpoint {source} has format version {payload['format_version']}; this egonemo "
+            f"reads version {CHECKPOINT_VERSION}"
+        )
+    try:
+        config = config_from_dict(EgoNeMoConfig, payload["config"], source=f"{source} config")
+    except ConfigError as err:
+        raise CheckpointError(str(err)) from err
+    return payload, config
+
+
+def resolve_device(device: str | torch.device) -> torch.device:
+    """``"auto"`` → CUDA if available, else CPU; anything else as torch reads it."""
+    if str(device) == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(device)
+
+
+def _as_points(points: npt.ArrayLike | Tensor, device: torch.device) -> Tensor:
+    cloud = torch.as_tensor(np.asarray(points) if not isinstance(points, Tensor) else points)
+    if cloud.ndim != 2 or cloud.shape[1] not in (3, 4):
+        raise ValueError(f"points must be (N, 3) or (N, 4) in the base frame, got {cloud.shape}")
+    return cloud.to(device=device, dtype=torch.float32)
+
+
+def _as_xy(xy: npt.ArrayLike | Tensor, device: torch.device) -> Tensor:
+    t = torch.as_tensor(np.asarray(xy, dtype=np.float32) if not isinstance(xy, Tensor) else xy)
+    if t.ndim != 2 or t.shape[1] != 2:
+        raise ValueError(f"xy must be (M, 2) base-frame positions, got {tuple(t.shape)}")
+    return t.to(device=device, dtype=torch.float32)
+
+
+class LidarMoDField:
+    """The MoD predicted from one scan: SWGMMs and frequency at any base-frame (x, y).
+
+    Positions outside the 20 m crop read the border features (the encoder saw nothing there);
+    :meth:`contains` tells which positions are inside.
+    """
+
+    def __init__(self, model: EgoNeMo, bev: Tensor) -> None:
+        """``bev``: ``(1, C, H, W)`` features of the scan, from ``model.encode``."""
+        self.model = model
+        self.bev = bev
+        self.grid: BEVGrid = model.grid
+        self._frequency: Tensor | None = None
+
+    @torch.no_grad()
+    def query(self, xy: npt.ArrayLike | Tensor) -> SWGMM:
+        """Mixtures with batch shape ``(M,)`` at positions ``xy (M, 2)``."""
+        pos = _as_xy(xy, self.bev.device)
+        return self.model.motion(self.bev, pos[None]).reshape(len(pos))
+
+    def log_prob(
+        self,
+        xy: npt.ArrayLike,
+        speed: npt.ArrayLike,
+        heading: npt.ArrayLike,
+        heading_std_rad: float | None = None,
+    ) -> np.ndarray:
+        """Log density ``(M,)`` (float64) of velocities (m/s, rad) observed at ``xy (M, 2)``."""
+        mix = self.query(xy).to(dtype=torch.float64)
+        speed_t = torch.as_tensor(np.asarray(speed, dtype=np.float64), device=mix.device)
+        heading_t = torch.as_tensor(np.asarray(heading, dtype=np.float64), device=mix.device)
+        return mix.log_prob(speed_t, heading_t, heading_std_rad).cpu().numpy()
+
+    def frequency_map(self) -> Tensor:
+        """``(H, W)`` frequency scores on the BEV grid, indexed ``[iy, ix]``."""
+        if self._frequency is None:
+            if self.model.frequency_head is None:
+                raise EgonemoError(
+                    "this model has no frequency head (trained with the 'motion' preset), so "
+                    "it predicts no frequency"
+                )
+            with torch.no_grad():
+                self._frequency = self.model.frequency(self.bev)[0]
+        return self._frequency
+
+    def frequency(self, xy: npt.ArrayLike) -> np.ndarray:
+        """Frequency score ``(M,)`` in [0, 1] at ``xy (M, 2)`` (bilinear in the score map)."""
+        pos = _as_xy(xy, self.bev.device)
+        fmap = self.frequency_map()[None, None]  # (1, 1, H, W)
+        return bilinear_sample(fmap, pos[None], self.grid)[0, :, 0].double().cpu().numpy()
+
+    def contains(self, xy: npt.ArrayLike) -> np.ndarray:
+        """``(M,)`` bool: inside the crop the model saw."""
+        return self.grid.contains(_as_xy(xy, torch.device("cpu"))).numpy()
+
+
+class MoDEstimator:
+    """A trained EgoNeMo in evaluation mode, ready to map scans to MoD fields."""
+
+    def __init__(self, model: EgoNeMo, config: EgoNeMoConfig, device: torch.device) -> None:
+        self.model = model.to(device).eval()
+        self.config = config
+        self.device = device
+
+    @classmethod
+    def from_model(
+        cls, model: EgoNeMo, config: EgoNeMoConfig, device: str | torch.device | None = None
+    ) -> MoDEstimator:
+        """Wrap an in-memory model (by default on the device its weights are on)."""
+        dev = next(model.parameters()).device if device is None else resolve_device(device)
+        return cls(model, config, dev)
+
+    @classmethod
+    def from_checkpoint(
+        cls, path: str | os.PathLike[str], device: str | torch.device = "cpu"
+    ) -> MoDEstimator:
+        """Load a checkpoint written by :func:`save_checkpoint`; ``device`` may be ``"auto"``."""
+        payload, config = load_checkpoint(path)
+        model = EgoNeMo(config.model)
+        try:
+            model.load_state_dict(payload["state_dict"], strict=True)
+        except RuntimeError as err:
+            raise CheckpointError(
+                f"checkpoint {path}: the weights do not fit the model its config describes: {err}"
+            ) from err
+        return cls(model, config, resolve_device(device))
+
+    @torch.no_grad()
+    def estimate(self, points: npt.ArrayLike | Tensor) -> LidarMoDField:
+        """The MoD field of one scan ``(N, 3|4)`` (x, y, z[, intensity]) in its base frame."""
+        return self.estimate_batch([points])[0]
+
+    @torch.no_grad()
+    def estimate_batch(self, scans: Sequence[npt.ArrayLike | Tensor]) -> list[LidarMoDField]:
+        """One field per scan, encoded in a single forward pass."""
+        clouds = [_as_points(p, self.device) for p in scans]
+        bev = self.model.encode(clouds)  # (B, C, H, W)
+        return [LidarMoDField(self.model, bev[i : i + 1]) for i in range(len(clouds))]

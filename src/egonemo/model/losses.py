@@ -1,0 +1,135 @@
+"""The training losses of the paper (§3.2), one function per equation.
+
+Every loss is computed per scan j and then averaged over the scans of the batch that have
+something to score, so a scan with many motion samples or a large visible area does not
+outweigh the others (the paper writes each loss per scan j).
+
+Motion (NeMo-map's SWGMM NLL, N_j motion samples of scan j)::
+
+    L_motion = −(1/N_j) Σ_i log p_swgmm(v_i | f_motion(x_i, z_j))
+
+Per-cell binary cross-entropy of the frequency logit q against the score s ∈ [0, 1]::
+
+    l(q, s) = −s log σ(q) − (1 − s) log(1 − σ(q))
+            = s · softplus(−q) + (1 − s) · softplus(q)          (the stable form used here)
+
+Frequency, three variants, with D^P = {s > 0}, D^U = {s = 0}, D^Ni = {s = 0 and m = 0}
+(m the visibility mask) and r_j the visible area ratio of scan j:
+
+    BCE:  L = (1/|D|) Σ_{i∈D} l(q_i, s_i)                    (every cell of the crop)
+    PU:   L = (r_j/|D^P|) Σ_{i∈D^P} {l(q_i, s_i) − l(q_i, 0)} + (1/|D^U|) Σ_{i∈D^U} l(q_i, 0)
+    PNi:  L = 1/(|D^P| + |D^Ni|) {Σ_{i∈D^P} l(q_i, s_i) + Σ_{i∈D^Ni} l(q_i, 0)}
+
+PU is the unbiased positive-unlabelled risk of du Plessis et al. (2014) with the class prior
+approximated by r_j, exactly as the paper writes it. Its first term can be negative, so the
+loss can go below 0 (the unbiased estimator does not clip). The non-negative PU risk of
+Kiryo et al. (2017), which clips the negative-class part at 0, is *not* the paper's and is not
+used. A term whose set is empty contributes 0.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+from egonemo.mixture import SWGMM
+
+FrequencyLossKind = Literal["none", "bce", "pu", "pni"]
+
+
+def bce_with_logits(q: Tensor, s: Tensor) -> Tensor:
+    """l(q, s) elementwise: ``s·softplus(−q) + (1 − s)·softplus(q)`` (finite for any q)."""
+    return s * F.softplus(-q) + (1.0 - s) * F.softplus(q)
+
+
+def _mean_over_scans(per_scan: Tensor, has_terms: Tensor) -> Tensor:
+    """Mean of ``per_scan (B,)`` over the scans with ``has_terms``; 0 (with a graph) if none."""
+    weight = has_terms.to(per_scan.dtype)
+    return (per_scan * weight).sum() / weight.sum().clamp_min(1.0)
+
+
+def motion_nll(mixture: SWGMM, speed_mps: Tensor, heading_rad: Tensor, mask: Tensor) -> Tensor:
+    """L_motion averaged over scans: mixture ``(B, M)``, samples ``(B, M)``, ``mask (B, M)``.
+
+    Padding (``mask`` False) is ignored; scans without samples are left out of the mean.
+    """
+    # Padding may hold anything (NaN included): replace it before it reaches the density,
+    # because NaN · 0 is still NaN in the backward pass.
+    speed = torch.where(mask, speed_mps, torch.ones_like(speed_mps))
+    heading = torch.where(mask, heading_rad, torch.zeros_like(heading_rad))
+    nll = -mixture.log_prob(speed, heading)  # (B, M)
+    nll = torch.where(mask, nll, torch.zeros_like(nll))
+    valid = mask.to(nll.dtype)
+    count = valid.sum(dim=1)  # (B,) N_j
+    per_scan = nll.sum(dim=1) / count.clamp_min(1.0)
+    return _mean_over_scans(per_scan, count > 0)
+
+
+def frequency_bce(logits: Tensor, score: Tensor, valid: Tensor | None = None) -> Tensor:
+    """Plain BCE over the cells of each scan (all cells, or those where ``valid``).
+
+    ``logits``, ``score`` and ``valid`` are ``(B, H, W)``.
+    """
+    keep = torch.ones_like(score, dtype=torch.bool) if valid is None else valid
+    loss = torch.where(keep, bce_with_logits(logits, score), torch.zeros_like(logits))
+    count = keep.flatten(1).sum(1).to(logits.dtype)  # (B,)
+    return _mean_over_scans(loss.flatten(1).sum(1) / count.clamp_min(1.0), count > 0)
+
+
+def visible_ratio(visible: Tensor) -> Tensor:
+    """r_j: the fraction of visible cells of each scan, ``(B, H, W)`` → ``(B,)``."""
+    return visible.flatten(1).to(torch.get_default_dtype()).mean(1)
+
+
+def frequency_pu(
+    logits: Tensor, score: Tensor, visible: Tensor, prior: Tensor | None = None
+) -> Tensor:
+    """The paper's unbiased PU loss (may be negative); inputs ``(B, H, W)``.
+
+    ``prior`` ``(B,)`` is r_j; by default the visible area ratio of ``visible``.
+    """
+    r = visible_ratio(visible).to(logits.dtype) if prior is None else prior.to(logits.dtype)
+    pos = (score > 0).flatten(1)  # (B, HW) D^P
+    unl = ~pos  # D^U
+    q, s = logits.flatten(1), score.flatten(1)
+    l_pos = bce_with_logits(q, s)
+    l_neg = bce_with_logits(q, torch.zeros_like(s))
+    zero = torch.zeros_like(q)
+    n_pos = pos.sum(1).to(q.dtype)
+    n_unl = unl.sum(1).to(q.dtype)
+    pos_term = r * torch.where(pos, l_pos - l_neg, zero).sum(1) / n_pos.clamp_min(1.0)
+    unl_term = torch.where(unl, l_neg, zero).sum(1) / n_unl.clamp_min(1.0)
+    return _mean_over_scans(pos_term + unl_term, torch.ones_like(n_pos, dtype=torch.bool))
+
+
+def frequency_pni(logits: Tensor, score: Tensor, visible: Tensor) -> Tensor:
+    """The paper's PNi loss: positives, and invisible unlabelled cells as negatives.
+
+    Visible unlabelled cells (maybe positive, never observed long enough) are left out.
+    Inputs ``(B, H, W)``.
+    """
+    q, s = logits.flatten(1), score.flatten(1)  # (B, HW)
+    pos = s > 0  # D^P
+    neg = (~pos) & (~visible.flatten(1).bool())  # D^Ni
+    loss = torch.where(pos, bce_with_logits(q, s), torch.zeros_like(q))
+    loss = loss + torch.where(neg, bce_with_logits(q, torch.zeros_like(s)), torch.zeros_like(q))
+    count = (pos | neg).sum(1).to(q.dtype)  # |D^P| + |D^Ni|
+    return _mean_over_scans(loss.sum(1) / count.clamp_min(1.0), count > 0)
+
+
+def frequency_loss(
+    kind: FrequencyLossKind, logits: Tensor, score: Tensor, visible: Tensor | None
+) -> Tensor:
+    """Dispatch to the frequency loss of a preset (``"none"`` is not a loss)."""
+    if kind == "bce":
+        return frequency_bce(logits, score)
+    if visible is None:
+        raise ValueError(f"the {kind!r} frequency loss needs the visibility mask")
+    if kind == "pu":
+        return frequency_pu(logits, score, visible)
+    if kind == "pni":
+        return frequency_pni(logits, score, visible)
+    raise ValueError(f"unknown frequency loss {kind!r} (expected bce, pu or pni)")

@@ -1,0 +1,176 @@
+"""EgoNeMo, the network: scan → BEV features z → motion mixtures and frequency scores.
+
+``EgoNeMo`` is a plain ``nn.Module`` so that training can wrap it thinly (Lightning or a bare
+loop): ``forward(batch)`` returns :class:`Outputs`, :meth:`EgoNeMo.compute_losses` turns them
+and the batch's targets into :class:`Losses`, and :meth:`EgoNeMo.training_losses` does both,
+with grid sampling, for one training step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
+from typing import NamedTuple
+
+import torch
+from torch import Tensor, nn
+
+from egonemo.mixture import SWGMM
+from egonemo.model.backbone import BEVBackbone
+from egonemo.model.batch import Batch
+from egonemo.model.heads import FrequencyHead, MotionHead
+from egonemo.model.losses import frequency_loss, motion_nll
+from egonemo.model.occupancy import OccupancyEncoder, occupancy_image
+from egonemo.model.pillars import PillarEncoder
+from egonemo.model.presets import LossConfig, ModelConfig
+from egonemo.model.sampling import grid_sampling_mask
+
+
+class Outputs(NamedTuple):
+    """What one forward pass predicts for a batch."""
+
+    bev: Tensor
+    """``(B, C, H, W)`` BEV features z."""
+    mixture: SWGMM
+    """Batch shape ``(B, M)``: the SWGMM at each motion sample position."""
+    frequency_logits: Tensor | None
+    """``(B, H, W)`` q (the score is σ(q)); None for a model without a frequency head."""
+
+
+class Losses(NamedTuple):
+    """The loss terms of one batch (0-d tensors)."""
+
+    total: Tensor
+    """L_motion + weight · L_freq: what the optimiser minimises."""
+    motion: Tensor
+    """L_motion, the mixture NLL (nats per sample)."""
+    frequency: Tensor
+    """L_freq (0 when the preset has none)."""
+
+
+class EgoNeMo(nn.Module):
+    """Encoder (pillars or occupancy) → BEV backbone → motion head and frequency head."""
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.grid = cfg.grid
+        self.pillars: PillarEncoder | None = None
+        self.occupancy_encoder: OccupancyEncoder | None = None
+        if cfg.input == "points":
+            p = cfg.pillars
+            self.pillars = PillarEncoder(cfg.grid, p.channels, p.z_range_m, p.bn_momentum)
+            encoder_channels = p.channels
+        else:
+            self.occupancy_encoder = OccupancyEncoder(cfg.occupancy.stem_channels)
+            encoder_channels = self.occupancy_encoder.channels
+        bb = cfg.backbone
+        self.backbone = BEVBackbone(
+            encoder_channels,
+            bb.block_channels,
+            bb.block_layers,
+            bb.up_channels,
+            bb.out_channels,
+            bb.bn_momentum,
+        )
+        mh = cfg.motion_head
+        self.motion_head = MotionHead(
+            cfg.grid, bb.out_channels, mh.hidden, mh.num_components, mh.init_mean_speed_mps
+        )
+        fh = cfg.frequency_head
+        self.frequency_head = (
+            None if fh is None else FrequencyHead(bb.out_channels, fh.channels, fh.kernels)
+        )
+
+    @property
+    def num_components(self) -> int:
+        """K."""
+        return self.cfg.motion_head.num_components
+
+    # ------------------------------------------------------------------ stages
+
+    def encode(self, inputs: Sequence[Tensor] | Tensor) -> Tensor:
+        """BEV features ``(B, C, H, W)``.
+
+        ``inputs``: B clouds ``(N_b, 3|4)`` in the base frame (either input kind: an occupancy
+        model builds the occupancy images from them), or occupancy images ``(B, 1, H, W)``.
+        """
+        if isinstance(inputs, Tensor):
+            if self.occupancy_encoder is None:
+                raise ValueError(
+                    "this model takes point clouds (input: points), not an occupancy image"
+                )
+            pseudo = self.occupancy_encoder(inputs)
+        elif self.pillars is not None:
+            pseudo = self.pillars(inputs)  # (B, C_p, H, W)
+        else:
+            assert self.occupancy_encoder is not None
+            occ = self.cfg.occupancy
+            image = occupancy_image(
+                inputs, self.grid, occ.band_above_floor_m, occ.floor_quantile
+            )  # (B, 1, H, W)
+            pseudo = self.occupancy_encoder(image.to(next(self.parameters()).device))
+        return self.backbone(pseudo)  # type: ignore[no-any-return]
+
+    def motion(self, bev: Tensor, xy: Tensor, mask: Tensor | None = None) -> SWGMM:
+        """Mixtures with batch shape ``(B, M)`` at positions ``xy (B, M, 2)``.
+
+        Positions where ``mask (B, M)`` is False (padding) are read at the origin instead.
+        """
+        if mask is not None:
+            xy = torch.where(mask[..., None], xy, torch.zeros_like(xy))
+        raw = self.motion_head(bev, xy)  # (B, M, 6K)
+        return SWGMM.from_raw(raw, self.num_components)
+
+    def frequency_logits(self, bev: Tensor) -> Tensor:
+        """Frequency logits q ``(B, H, W)``."""
+        if self.frequency_head is None:
+            raise ValueError("this model has no frequency head (it was built for 'motion')")
+        return self.frequency_head(bev)  # type: ignore[no-any-return]
+
+    def frequency(self, bev: Tensor) -> Tensor:
+        """Frequency scores σ(q) ``(B, H, W)`` in [0, 1]."""
+        return torch.sigmoid(self.frequency_logits(bev))
+
+    # ------------------------------------------------------------------ training
+
+    def forward(self, batch: Batch) -> Outputs:
+        inputs = batch.occupancy if batch.occupancy is not None else batch.points
+        if inputs is None:
+            raise ValueError("the batch has neither points nor occupancy images")
+        bev = self.encode(inputs)
+        mixture = self.motion(bev, batch.motion_xy, batch.motion_mask)
+        logits = None if self.frequency_head is None else self.frequency_logits(bev)
+        return Outputs(bev, mixture, logits)
+
+    def compute_losses(self, outputs: Outputs, targets: Batch, cfg: LossConfig) -> Losses:
+        """The preset's losses of ``outputs`` against the targets held by ``targets``."""
+        motion = motion_nll(
+            outputs.mixture,
+            targets.motion_speed_mps,
+            targets.motion_heading_rad,
+            targets.motion_mask,
+        )
+        if cfg.frequency == "none":
+            freq = torch.zeros_like(motion)
+        else:
+            if outputs.frequency_logits is None or targets.frequency_score is None:
+                raise ValueError(
+                    f"frequency loss {cfg.frequency!r} needs the model's frequency head and the "
+                    "batch's frequency_score"
+                )
+            freq = frequency_loss(
+                cfg.frequency, outputs.frequency_logits, targets.frequency_score, targets.visible
+            )
+        return Losses(motion + cfg.frequency_weight * freq, motion, freq)
+
+    def training_losses(
+        self, batch: Batch, cfg: LossConfig, generator: torch.Generator | None = None
+    ) -> Losses:
+        """One training step's losses: grid sampling (if the preset has it), forward, losses."""
+        if cfg.grid_sampling:
+            keep = grid_sampling_mask(
+                batch.motion_xy, batch.motion_mask, cfg.grid_sampling_cell_m, generator
+            )
+            batch = replace(batch, motion_mask=keep)
+        return self.compute_losses(self(batch), batch, cfg)

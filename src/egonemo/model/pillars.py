@@ -1,0 +1,137 @@
+"""Dense dynamic PointPillars: points → decorated points → PFN → (B, C, H, W) pseudo-image.
+
+Every BEV cell is a pillar. With only B·H·W cells there is no need for the hard-voxel layout
+(P pillars × 32 point slots, caps that drop points depending on their order, padding slots
+that leak into BatchNorm): each point carries its flat cell index and the pillar statistics
+are scatter ops. Per point (PointPillars' 9 features, built as new tensors, never views):
+
+    x, y, z, intensity, x − x̄, y − ȳ, z − z̄ (offsets to the pillar's point mean),
+    x − x_c, y − y_c (offsets to the pillar centre)
+
+then Linear (no bias) → BatchNorm over the real points of the batch → ReLU, and a max over
+the points of each pillar (``scatter_reduce("amax")``, exact in any order). Empty pillars
+read 0, which is also the smallest value a ReLU feature can take. Written by hand because the
+libraries that do this (spconv, mmcv, torch_scatter) need compiled extensions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from egonemo.model.bev import BEVGrid
+
+#: Features per decorated point.
+NUM_POINT_FEATURES = 9
+
+
+class FlatPoints:
+    """The clouds of a batch, concatenated and cropped, with each point's flat pillar index."""
+
+    def __init__(
+        self,
+        clouds: Sequence[Tensor],
+        grid: BEVGrid,
+        z_range_m: tuple[float, float],
+    ) -> None:
+        """``clouds``: B tensors ``(N_b, 3|4)`` (x, y, z[, intensity]) in the base frame.
+
+        Points outside the crop or the z range are dropped; a missing intensity is 0.
+        """
+        if len(clouds) == 0:
+            raise ValueError("need at least one point cloud")
+        device = clouds[0].device
+        parts, batch_ids = [], []
+        for b, cloud in enumerate(clouds):
+            if cloud.ndim != 2 or cloud.shape[1] not in (3, 4):
+                raise ValueError(f"cloud {b} must be (N, 3) or (N, 4), got {tuple(cloud.shape)}")
+            cloud = cloud.to(device=device, dtype=torch.float32)
+            if cloud.shape[1] == 3:
+                cloud = torch.cat([cloud, cloud.new_zeros(len(cloud), 1)], dim=1)
+            parts.append(cloud)
+            batch_ids.append(torch.full((len(cloud),), b, dtype=torch.long, device=device))
+        points = torch.cat(parts)  # (N, 4)
+        batch = torch.cat(batch_ids)  # (N,)
+        ix, iy, inside = grid.cell_index(points[:, :2])
+        z = points[:, 2]
+        keep = inside & (z >= z_range_m[0]) & (z < z_range_m[1]) & points.isfinite().all(1)
+        n = grid.num_cells
+        self.batch_size = len(clouds)
+        """B, given explicitly (never inferred from the last point's batch index)."""
+        self.num_pillars = self.batch_size * n * n
+        """B·H·W: the length of the flat pillar axis."""
+        self.points = points[keep]
+        """(N, 4) the kept points."""
+        self.batch = batch[keep]
+        """(N,) which cloud each kept point came from."""
+        self.ix, self.iy = ix[keep], iy[keep]
+        """(N,) column and row of each kept point's pillar."""
+        self.pillar = (self.batch * n + self.iy) * n + self.ix
+        """(N,) flat pillar index ``(b·H + iy)·W + ix``."""
+
+
+def decorate(flat: FlatPoints, grid: BEVGrid) -> Tensor:
+    """The 9 PointPillars features of every kept point, ``(N, 9)``."""
+    xyz = flat.points[:, :3]  # (N, 3)
+    count = torch.zeros(flat.num_pillars, dtype=xyz.dtype, device=xyz.device)
+    count.index_add_(0, flat.pillar, torch.ones_like(xyz[:, 0]))  # (B·H·W,)
+    total = xyz.new_zeros(flat.num_pillars, 3).index_add_(0, flat.pillar, xyz)
+    mean = total / count.clamp_min(1.0)[:, None]  # (B·H·W, 3)
+    centres = -grid.half_extent_m + (torch.stack([flat.ix, flat.iy], 1) + 0.5) * grid.cell_m
+    return torch.cat(
+        [
+            flat.points,  # x, y, z, intensity
+            xyz - mean[flat.pillar],  # offsets to the pillar mean
+            xyz[:, :2] - centres.to(xyz.dtype),  # offsets to the pillar centre
+        ],
+        dim=1,
+    )
+
+
+class PointBatchNorm(nn.BatchNorm1d):
+    """BatchNorm1d over points ``(N, C)`` that is safe for N < 2 in training mode.
+
+    Batch statistics of fewer than two values are undefined (torch raises for N = 1), so such
+    batches are normalised with the running statistics and do not update them.
+    """
+
+    def forward(self, x: Tensor) -> Tensor:
+        if self.training and x.shape[0] < 2:
+            return F.batch_norm(
+                x, self.running_mean, self.running_var, self.weight, self.bias, False, 0.0, self.eps
+            )
+        return super().forward(x)
+
+
+class PillarEncoder(nn.Module):
+    """Point clouds → pseudo-image ``(B, C, H, W)`` (one PFN layer, as PointPillars)."""
+
+    def __init__(
+        self,
+        grid: BEVGrid,
+        channels: int = 64,
+        z_range_m: tuple[float, float] = (-3.0, 5.0),
+        bn_momentum: float = 0.01,
+        bn_eps: float = 1e-3,
+    ) -> None:
+        super().__init__()
+        self.grid = grid
+        self.channels = channels
+        self.z_range_m = z_range_m
+        self.linear = nn.Linear(NUM_POINT_FEATURES, channels, bias=False)
+        self.norm = PointBatchNorm(channels, eps=bn_eps, momentum=bn_momentum)
+
+    def forward(self, clouds: Sequence[Tensor]) -> Tensor:
+        """``clouds``: B tensors ``(N_b, 3|4)`` in the base frame → ``(B, C, H, W)``."""
+        flat = FlatPoints(clouds, self.grid, self.z_range_m)
+        feats = decorate(flat, self.grid)  # (N, 9)
+        h = F.relu(self.norm(self.linear(feats)))  # (N, C); BN sees real points only
+        canvas = h.new_zeros(flat.num_pillars, self.channels)  # (B·H·W, C)
+        canvas = canvas.scatter_reduce(
+            0, flat.pillar[:, None].expand(-1, self.channels), h, "amax", include_self=False
+        )
+        n = self.grid.num_cells
+        return canvas.view(flat.batch_size, n, n, self.channels).permute(0, 3, 1, 2).contiguous()

@@ -1,0 +1,198 @@
+"""Typed configs of the EgoNeMo model and its training, and the paper's named presets.
+
+A preset is one of the paper's training variants (Table 2) combined with an input kind
+(Table 5): ``preset("motion-gs-freq-pni", input="points")`` is "Ours",
+``preset("motion", input="occupancy")`` is BFF*. Defaults are the paper's (§3, appendix B);
+values the paper does not state are marked "(not in the paper)".
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Literal
+
+from egonemo.model.bev import BEVGrid
+from egonemo.model.losses import FrequencyLossKind
+
+InputKind = Literal["points", "occupancy"]
+
+#: The paper's training variants, in the order of its Table 2.
+PRESET_NAMES = (
+    "motion",
+    "motion-freq",
+    "motion-gs-freq",
+    "motion-gs-freq-pu",
+    "motion-gs-freq-pni",
+)
+
+
+@dataclass(frozen=True)
+class PillarConfig:
+    """The PointPillars feature net (the ``points`` input)."""
+
+    channels: int = 64
+    """Features per pillar: the pseudo-image depth and the PFN's Linear width."""
+    z_range_m: tuple[float, float] = (-3.0, 5.0)
+    """Points with z outside [lo, hi) in the base frame are dropped (not in the paper; generous,
+    as the floor is about 0.7 m below the base origin: it only removes stray returns)."""
+    bn_momentum: float = 0.01
+    """BatchNorm momentum of the PFN (PointPillars' 0.01: running stats settle in ~100 steps)."""
+
+
+@dataclass(frozen=True)
+class OccupancyConfig:
+    """The 2D occupancy-image input (the paper's BFF*, ``--input occupancy``)."""
+
+    band_above_floor_m: tuple[float, float] = (0.3, 2.0)
+    """A cell is occupied if any point lies this high above the floor: the band drops the
+    ground and the ceiling, as the paper's occupancy maps do (the band is not in the paper)."""
+    floor_quantile: float = 0.1
+    """The floor height of a scan is the median z of its points below this z quantile (a
+    heuristic: the lowest returns near the robot are mostly floor)."""
+    stem_channels: tuple[int, ...] = (32, 64)
+    """Widths of the 3×3 conv stem that replaces the pillars (not in the paper)."""
+
+
+@dataclass(frozen=True)
+class BackboneConfig:
+    """The multi-scale 2D BEV CNN after the encoder (not in the paper, which only fixes its
+    output: 100 × 100 × 64)."""
+
+    block_channels: tuple[int, ...] = (64, 128, 256)
+    """Widths of the blocks at strides 1, 2, 4, … (SECOND/PointPillars' [64, 128, 256])."""
+    block_layers: tuple[int, ...] = (3, 5, 5)
+    """3×3 convs per block (PointPillars' [3, 5, 5]); gives a 12.2 m receptive field."""
+    up_channels: int = 64
+    """Width of each block after upsampling back to full resolution."""
+    out_channels: int = 64
+    """Width of the BEV feature map z (the paper's 64)."""
+    bn_momentum: float = 0.01
+    """BatchNorm momentum of the backbone."""
+
+
+@dataclass(frozen=True)
+class MotionHeadConfig:
+    """The MLP from a bilinearly read BEV feature to the SWGMM."""
+
+    hidden: tuple[int, ...] = (128, 64)
+    """Hidden widths, ReLU after each (the paper's [128, 64])."""
+    num_components: int = 3
+    """K, the mixture components per position (the paper's 3)."""
+    init_mean_speed_mps: float = 1.0
+    """Mean speed every component starts at (walking pace; not in the paper)."""
+
+
+@dataclass(frozen=True)
+class FrequencyHeadConfig:
+    """The CNN q(z) whose sigmoid is the frequency score."""
+
+    channels: tuple[int, ...] = (128, 64, 64)
+    """Conv widths (the paper's [128, 64, 64]); a 1×1 conv to one logit follows."""
+    kernels: tuple[int, ...] = (3, 3, 1)
+    """Conv kernel sizes (the paper's [3, 3, 1]); BatchNorm after all but the last."""
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """The network: input kind, BEV grid, encoder, backbone and heads."""
+
+    input: InputKind = "points"
+    """``points``: PointPillars on the LiDAR scan; ``occupancy``: a CNN on its 2D occupancy
+    image (the paper's BFF* input)."""
+    grid: BEVGrid = field(default_factory=BEVGrid)
+    """The BEV crop and cells (20 m, 0.2 m → 100 × 100)."""
+    pillars: PillarConfig = field(default_factory=PillarConfig)
+    """The pillar encoder (used when ``input`` is ``points``)."""
+    occupancy: OccupancyConfig = field(default_factory=OccupancyConfig)
+    """The occupancy encoder (used when ``input`` is ``occupancy``)."""
+    backbone: BackboneConfig = field(default_factory=BackboneConfig)
+    """The 2D BEV backbone."""
+    motion_head: MotionHeadConfig = field(default_factory=MotionHeadConfig)
+    """The motion head."""
+    frequency_head: FrequencyHeadConfig | None = field(default_factory=FrequencyHeadConfig)
+    """The frequency head, or null for a model without one (the ``motion`` preset)."""
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    """What the training minimises: L_motion + frequency_weight · L_freq."""
+
+    frequency: FrequencyLossKind = "pni"
+    """Frequency loss: ``none``, ``bce`` (plain), ``pu`` (unbiased PU) or ``pni``."""
+    frequency_weight: float = 1.0
+    """Weight of the frequency loss against the motion NLL (not in the paper: 1)."""
+    grid_sampling: bool = True
+    """Grid sampling (GS): at most one motion sample per cell per scan and step."""
+    grid_sampling_cell_m: float = 0.2
+    """Cell side of grid sampling (not in the paper: the BEV cell)."""
+
+
+@dataclass(frozen=True)
+class OptimConfig:
+    """Optimiser and schedule (the paper's appendix B)."""
+
+    optimizer: Literal["adamw"] = "adamw"
+    """The optimiser (AdamW)."""
+    lr: float = 1e-3
+    """Learning rate."""
+    weight_decay: float = 1e-5
+    """AdamW weight decay."""
+    batch_size: int = 8
+    """Scans per batch."""
+    epochs: int = 100
+    """Training epochs."""
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """Which scans are used and how they are augmented (the paper's appendix B)."""
+
+    frame_stride: int = 20
+    """Use every n-th LiDAR frame of a sequence as a training scan."""
+    random_azimuth_rotation: bool = True
+    """Rotate each training scan and its targets by a random yaw about the sensor."""
+
+
+@dataclass(frozen=True)
+class EgoNeMoConfig:
+    """A full EgoNeMo training set-up; every checkpoint stores the resolved one."""
+
+    name: str = "motion-gs-freq-pni"
+    """The preset this config started from (informational)."""
+    seed: int = 0
+    """Seed of initialisation, shuffling, grid sampling and augmentation."""
+    model: ModelConfig = field(default_factory=ModelConfig)
+    """The network."""
+    loss: LossConfig = field(default_factory=LossConfig)
+    """The losses."""
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    """The optimiser."""
+    data: DataConfig = field(default_factory=DataConfig)
+    """Scan selection and augmentation."""
+
+    def __post_init__(self) -> None:
+        if self.loss.frequency != "none" and self.model.frequency_head is None:
+            raise ValueError(
+                f"loss.frequency={self.loss.frequency!r} needs model.frequency_head (it is null)"
+            )
+
+
+def preset(name: str, input: InputKind = "points") -> EgoNeMoConfig:
+    """One of the paper's variants (see :data:`PRESET_NAMES`) for an input kind."""
+    variants: dict[str, tuple[FrequencyLossKind, bool]] = {
+        "motion": ("none", False),
+        "motion-freq": ("bce", False),
+        "motion-gs-freq": ("bce", True),
+        "motion-gs-freq-pu": ("pu", True),
+        "motion-gs-freq-pni": ("pni", True),
+    }
+    if name not in variants:
+        raise ValueError(f"unknown preset {name!r}; choose one of {', '.join(PRESET_NAMES)}")
+    if input not in ("points", "occupancy"):
+        raise ValueError(f"unknown input {input!r}; choose points or occupancy")
+    freq, gs = variants[name]
+    model = ModelConfig(input=input)
+    if freq == "none":
+        model = dataclasses.replace(model, frequency_head=None)
+    return EgoNeMoConfig(name=name, model=model, loss=LossConfig(frequency=freq, grid_sampling=gs))

@@ -1,0 +1,35 @@
+"""Grid sampling (GS, paper §3.2): at most one motion sample per spatial cell per scan.
+
+Slow and standing pedestrians leave many samples at the same spot; GS keeps one random sample
+per occupied cell so that each place counts once. Drawn afresh each step from an explicit
+generator: every sample gets a uniform key and the smallest key of each (scan, cell) wins.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+
+def grid_sampling_mask(
+    xy: Tensor, mask: Tensor, cell_m: float, generator: torch.Generator | None = None
+) -> Tensor:
+    """The samples GS keeps: ``xy (B, M, 2)``, ``mask (B, M)`` → ``(B, M)`` bool ⊆ ``mask``."""
+    b, m = mask.shape
+    if m == 0:
+        return mask.clone()
+    cell = torch.floor(xy / cell_m).long()  # (B, M, 2)
+    # Compact the (scan, cx, cy) keys to dense ids; positions can be anywhere, so no fixed grid.
+    scan = torch.arange(b, device=xy.device)[:, None].expand(b, m)
+    keys = torch.stack([scan, cell[..., 0], cell[..., 1]], dim=-1)[mask]  # (V, 3)
+    if keys.shape[0] == 0:
+        return mask.clone()
+    _, group = torch.unique(keys, dim=0, return_inverse=True)  # (V,)
+    rand = torch.rand(keys.shape[0], generator=generator, dtype=torch.float64)
+    rand = rand.to(xy.device)
+    best = torch.full((int(group.max()) + 1,), 2.0, dtype=torch.float64, device=xy.device)
+    best = best.scatter_reduce(0, group, rand, "amin", include_self=True)
+    keep_valid = rand == best[group]  # (V,) exactly one per group (ties have probability 0)
+    out = torch.zeros_like(mask)
+    out[mask] = keep_valid
+    return out

@@ -1,0 +1,148 @@
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+
+import pytest
+import torch
+
+from egonemo.model.bev import BEVGrid
+from egonemo.model.pillars import FlatPoints, PillarEncoder, decorate
+
+GRID = BEVGrid()
+
+
+def test_decoration_by_hand() -> None:
+    points = torch.tensor(
+        [
+            [0.05, 0.05, 1.0, 0.5],  # pillar (ix 50, iy 50), centre (0.1, 0.1)
+            [0.15, 0.10, 2.0, 0.2],  # same pillar; the pillar mean is (0.1, 0.075, 1.5)
+            [-9.95, 9.90, 0.0, 1.0],  # pillar (ix 0, iy 99), centre (-9.9, 9.9), alone
+        ]
+    )
+    flat = FlatPoints([points], GRID, (-3.0, 5.0))
+    assert flat.ix.tolist() == [50, 50, 0]
+    assert flat.iy.tolist() == [50, 50, 99]
+    assert flat.pillar.tolist() == [50 * 100 + 50, 50 * 100 + 50, 99 * 100]
+    expected = torch.tensor(
+        [
+            [0.05, 0.05, 1.0, 0.5, -0.05, -0.025, -0.5, -0.05, -0.05],
+            [0.15, 0.10, 2.0, 0.2, 0.05, 0.025, 0.5, 0.05, 0.0],
+            [-9.95, 9.90, 0.0, 1.0, 0.0, 0.0, 0.0, -0.05, 0.0],
+        ]
+    )
+    feats = decorate(flat, GRID)
+    torch.testing.assert_close(feats, expected, rtol=0, atol=1e-5)
+    # The raw xyz are untouched (the in-place f_center bug of older implementations).
+    torch.testing.assert_close(flat.points, points)
+
+
+def test_crop_edges_and_z_range() -> None:
+    points = torch.tensor(
+        [
+            [-10.0, 0.0, 0.0, 0.0],  # kept: the crop is [-10, 10)
+            [9.9999, 0.0, 0.0, 0.0],  # kept
+            [10.0, 0.0, 0.0, 0.0],  # dropped
+            [0.0, -10.01, 0.0, 0.0],  # dropped
+            [0.0, 0.0, 5.0, 0.0],  # dropped: z range is [-3, 5)
+            [0.0, 0.0, float("nan"), 0.0],  # dropped: not finite
+        ]
+    )
+    flat = FlatPoints([points], GRID, (-3.0, 5.0))
+    assert flat.points.shape[0] == 2
+    assert flat.ix.tolist() == [0, 99]
+
+
+def _brute_force(encoder: PillarEncoder, clouds: list[torch.Tensor]) -> torch.Tensor:
+    """The pseudo-image by Python loops over pillars (eval-mode BN written out)."""
+    c = encoder.channels
+    out = torch.zeros(len(clouds), c, 100, 100, dtype=torch.float64)
+    w = encoder.linear.weight.double()
+    bn = encoder.norm
+    assert bn.running_mean is not None and bn.running_var is not None
+    for b, cloud in enumerate(clouds):
+        pillars: dict[tuple[int, int], list[list[float]]] = defaultdict(list)
+        for x, y, z, i in cloud.tolist():
+            ix, iy = math.floor((x + 10) / 0.2), math.floor((y + 10) / 0.2)
+            if 0 <= ix < 100 and 0 <= iy < 100 and -3 <= z < 5:
+                pillars[(ix, iy)].append([x, y, z, i])
+        for (ix, iy), pts in pillars.items():
+            mx = sum(p[0] for p in pts) / len(pts)
+            my = sum(p[1] for p in pts) / len(pts)
+            mz = sum(p[2] for p in pts) / len(pts)
+            cx, cy = -10 + (ix + 0.5) * 0.2, -10 + (iy + 0.5) * 0.2
+            feats = torch.tensor(
+                [[x, y, z, i, x - mx, y - my, z - mz, x - cx, y - cy] for x, y, z, i in pts],
+                dtype=torch.float64,
+            )
+            h = feats @ w.T
+            h = (h - bn.running_mean.double()) / torch.sqrt(bn.running_var.double() + bn.eps)
+            h = torch.relu(h * bn.weight.double() + bn.bias.double())
+            out[b, :, iy, ix] = h.max(0).values
+    return out
+
+
+def test_scatter_matches_brute_force() -> None:
+    gen = torch.Generator().manual_seed(3)
+    encoder = PillarEncoder(GRID, channels=6).eval()
+    with torch.no_grad():  # non-trivial BN statistics and affine
+        encoder.norm.running_mean.normal_(generator=gen)  # type: ignore[union-attr]
+        encoder.norm.running_var.uniform_(0.5, 2.0, generator=gen)  # type: ignore[union-attr]
+        encoder.norm.weight.normal_(generator=gen)
+        encoder.norm.bias.normal_(generator=gen)
+    # Points packed into a 1 m square (many per pillar) plus a few spread over the crop.
+    clouds = [
+        torch.cat(
+            [
+                torch.rand(150, 4, generator=gen) * torch.tensor([1.0, 1.0, 2.0, 1.0]),
+                (torch.rand(30, 4, generator=gen) * 2 - 1) * torch.tensor([11.0, 11.0, 4, 1]),
+            ]
+        )
+        for _ in range(2)
+    ]
+    with torch.no_grad():
+        ours = encoder(clouds)
+    assert ours.shape == (2, 6, 100, 100)
+    torch.testing.assert_close(ours.double(), _brute_force(encoder, clouds), rtol=0, atol=1e-5)
+
+
+def test_empty_and_one_point_clouds_in_training_mode() -> None:
+    encoder = PillarEncoder(GRID, channels=4).train()
+    one = torch.tensor([[1.0, 2.0, 0.0, 0.3]])
+    empty = torch.zeros(0, 4)
+    # B is 3 even though the last cloud has no points (batch size is never inferred).
+    out = encoder([one, torch.tensor([[0.0, 0.0, 0.0]]), empty])
+    assert out.shape == (3, 4, 100, 100)
+    assert torch.isfinite(out).all()
+    assert (out[2] == 0).all()
+    assert (out[0].sum(0) != 0).sum() <= 1  # one pillar at most is non-zero
+    out = encoder([empty])  # only an empty cloud
+    assert (out == 0).all()
+    out.sum().backward()  # type: ignore[no-untyped-call]
+
+
+def test_batchnorm_sees_real_points_only() -> None:
+    encoder = PillarEncoder(GRID, channels=3, bn_momentum=1.0).train()
+    gen = torch.Generator().manual_seed(4)
+    cloud = torch.rand(7, 4, generator=gen)
+    encoder([cloud])
+    # With momentum 1 the running mean is the batch mean of the 7 real points' Linear outputs,
+    # not diluted by the 10⁴ − few empty pillars.
+    flat = FlatPoints([cloud], GRID, (-3.0, 5.0))
+    expected = (decorate(flat, GRID) @ encoder.linear.weight.T).mean(0)
+    torch.testing.assert_close(encoder.norm.running_mean, expected.detach())
+
+
+def test_three_column_points_get_zero_intensity() -> None:
+    encoder = PillarEncoder(GRID, channels=4).eval()
+    xyz = torch.tensor([[1.0, 1.0, 0.5], [3.0, -2.0, 0.1]])
+    with torch.no_grad():
+        a = encoder([xyz])
+        b = encoder([torch.cat([xyz, torch.zeros(2, 1)], 1)])
+    torch.testing.assert_close(a, b)
+
+
+@pytest.mark.parametrize("shape", [(5,), (5, 2), (5, 5)])
+def test_bad_cloud_shapes_are_named(shape: tuple[int, ...]) -> None:
+    with pytest.raises(ValueError, match="cloud 0 must be"):
+        PillarEncoder(GRID)([torch.zeros(shape)])

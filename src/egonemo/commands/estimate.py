@@ -58,7 +58,7 @@ def read_pcd_base_frame(path: Path) -> np.ndarray:
     A stop-gap reader: the dataset readers' loader replaces it at merge (it also handles
     JRDB's per-sensor frames; this one expects points already in the base frame).
     """
-    from pypcd4 import PointCloud
+    from pypcd4 import PointCloud  # type: ignore[attr-defined]
 
     if not path.is_file():
         raise DataError(f"scan {path} does not exist")

@@ -1,0 +1,80 @@
+from __future__ import annotations
+
+import pytest
+import torch
+from torch import nn
+
+from egonemo.mixture import SWGMM
+from egonemo.model.backbone import BEVBackbone, backbone_receptive_field, backbone_receptive_field_m
+from egonemo.model.bev import BEVGrid
+from egonemo.model.heads import FrequencyHead, MotionHead
+from egonemo.model.occupancy import OccupancyEncoder, estimate_floor_z, occupancy_image
+
+GRID = BEVGrid()
+
+
+def test_backbone_keeps_the_bev_shape() -> None:
+    net = BEVBackbone(5, block_channels=(4, 6, 8), block_layers=(1, 1, 2), out_channels=7)
+    out = net(torch.randn(2, 5, 100, 100))
+    assert out.shape == (2, 7, 100, 100)
+    with pytest.raises(ValueError, match="multiple"):
+        net(torch.randn(1, 5, 30, 30))
+
+
+def test_receptive_field_default_is_several_metres() -> None:
+    assert backbone_receptive_field((3, 5, 5)) == 61
+    assert backbone_receptive_field_m((3, 5, 5), 0.2) == pytest.approx(12.2)
+
+
+def test_receptive_field_matches_the_gradient_support() -> None:
+    # The input cells that influence one output cell are those of the coarsest path.
+    torch.manual_seed(5)
+    net = BEVBackbone(3, block_channels=(6, 6, 6), block_layers=(1, 2, 2), up_channels=6)
+    net.eval()
+    x = torch.rand(1, 3, 48, 48, requires_grad=True)
+    net(x)[0, :, 24, 24].sum().backward()  # type: ignore[no-untyped-call]
+    assert x.grad is not None
+    cols = (x.grad[0].abs().sum(dim=(0, 1)) > 0).nonzero().flatten()
+    assert int(cols.max() - cols.min() + 1) == backbone_receptive_field((1, 2, 2)) == 21
+
+
+def test_motion_head_starts_at_its_bias_mixture() -> None:
+    head = MotionHead(GRID, in_channels=4, hidden=(8, 8), num_components=3)
+    bev = torch.randn(2, 4, 100, 100)
+    raw = head(bev, torch.zeros(2, 5, 2))
+    assert raw.shape == (2, 5, 18)
+    mix = SWGMM.from_raw(raw, 3)
+    assert mix.batch_shape == (2, 5)
+    # The small last layer keeps the start near SWGMM.raw_bias_init: even weights, 1 m/s.
+    assert torch.allclose(mix.weights, torch.full_like(mix.weights, 1 / 3), atol=0.1)
+    assert torch.allclose(mix.mean_speed, torch.ones_like(mix.mean_speed), atol=0.3)
+
+
+def test_frequency_head_layout() -> None:
+    head = FrequencyHead(in_channels=64)
+    convs = [m for m in head.modules() if isinstance(m, nn.Conv2d)]
+    assert [c.out_channels for c in convs] == [128, 64, 64, 1]
+    assert [c.kernel_size[0] for c in convs] == [3, 3, 1, 1]
+    assert sum(isinstance(m, nn.BatchNorm2d) for m in head.modules()) == 2
+    logits = head(torch.randn(1, 64, 100, 100))
+    assert logits.shape == (1, 100, 100)
+
+
+def test_floor_estimate_and_occupancy_band() -> None:
+    # Floor at z = -0.7 everywhere near the robot, a wall at x = 3 from the floor to 2.5 m up
+    # (z −0.7 … 1.8), and a ceiling 3 m up at the far corner.
+    floor = torch.stack(
+        [torch.linspace(-5, 5, 400), torch.linspace(-4, 4, 400), torch.full((400,), -0.7)], 1
+    )
+    heights = torch.linspace(-0.7, 1.8, 26)
+    wall = torch.stack([torch.full((26,), 3.05), torch.full((26,), 1.05), heights], 1)
+    ceiling = torch.tensor([[-8.0, -8.0, 2.3]])
+    cloud = torch.cat([floor, wall, ceiling])
+    assert estimate_floor_z(cloud).item() == pytest.approx(-0.7)
+    image = occupancy_image([cloud, torch.zeros(0, 3)], GRID, (0.3, 2.0))
+    assert image.shape == (2, 1, 100, 100)
+    ix, iy = int((3.05 + 10) / 0.2), int((1.05 + 10) / 0.2)
+    assert image[0, 0, iy, ix] == 1  # the wall
+    assert image[0].sum() == 1  # not the floor, not the ceiling
+    assert image[1].sum() == 0
+    assert OccupancyEncoder((4, 6))(image).shape == (2, 6, 100, 100)

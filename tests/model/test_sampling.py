@@ -1,0 +1,41 @@
+from __future__ import annotations
+
+import torch
+
+from egonemo.model.sampling import grid_sampling_mask
+
+# Scan 0: three samples in cell (0, 0), two in cell (2, 0) (0.2 m cells), one padding slot.
+# Scan 1: one sample, then padding.
+XY = torch.tensor(
+    [
+        [[0.01, 0.02], [0.15, 0.1], [0.19, 0.19], [0.45, 0.05], [0.5, 0.1], [9.0, 9.0]],
+        [[-3.0, 1.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]],
+    ]
+)
+MASK = torch.tensor([[True] * 5 + [False], [True] + [False] * 5])
+
+
+def test_one_sample_per_occupied_cell() -> None:
+    for seed in range(20):
+        keep = grid_sampling_mask(XY, MASK, 0.2, torch.Generator().manual_seed(seed))
+        assert not (keep & ~MASK).any()
+        assert keep[0, :3].sum() == 1 and keep[0, 3:5].sum() == 1
+        assert keep[1].tolist() == [True] + [False] * 5
+
+
+def test_choice_is_uniform_within_a_cell_and_reproducible() -> None:
+    counts = torch.zeros(3)
+    for seed in range(600):
+        counts += grid_sampling_mask(XY, MASK, 0.2, torch.Generator().manual_seed(seed))[0, :3]
+    assert ((counts / 600 - 1 / 3).abs() < 0.07).all()  # ±4σ of a binomial(600, 1/3)
+    a = grid_sampling_mask(XY, MASK, 0.2, torch.Generator().manual_seed(7))
+    b = grid_sampling_mask(XY, MASK, 0.2, torch.Generator().manual_seed(7))
+    assert torch.equal(a, b)
+
+
+def test_empty_inputs() -> None:
+    mask = torch.zeros(2, 3, dtype=torch.bool)
+    assert not grid_sampling_mask(torch.zeros(2, 3, 2), mask, 0.2).any()
+    assert grid_sampling_mask(
+        torch.zeros(2, 0, 2), torch.zeros(2, 0, dtype=torch.bool), 0.2
+    ).shape == (2, 0)

@@ -42,13 +42,16 @@ def load_config(
     cls: type[T],
     path: str | os.PathLike[str] | None = None,
     overrides: Sequence[str] = (),
+    base: T | None = None,
 ) -> T:
     """Resolve ``cls`` from its defaults, an optional YAML file and ``key=value`` overrides.
+
+    ``base`` replaces the class defaults as the first layer (e.g. a preset).
 
     Overrides use dotted keys for nested configs (``optim.lr=3e-4``); values are parsed as YAML
     scalars or flow collections (``3``, ``1e-3``, ``true``, ``null``, ``[1, 2]``).
     """
-    data = config_to_dict(cls())
+    data = config_to_dict(cls() if base is None else base)
     if path is not None:
         source = Path(path)
         try:

@@ -45,6 +45,12 @@ def resolve_config(
         if value is not None:
             flag_overrides.append(f"{key}={_yaml_scalar(value)}")
     cfg = load_config(cls, args.config, [*flag_overrides, *args.overrides])
+    print_config(cfg, args, quiet=quiet)
+    return cfg
+
+
+def print_config(cfg: Any, args: argparse.Namespace, quiet: bool = False) -> None:
+    """Print a resolved config (or, with ``--print-config``, its commented YAML and exit)."""
     if args.print_config:
         sys.stdout.write(config_to_yaml(cfg, comments=True))
         raise SystemExit(0)
@@ -52,7 +58,6 @@ def resolve_config(
         print(f"# resolved config ({args.command})")
         print(config_to_yaml(cfg).rstrip())
         print("# ---")
-    return cfg
 
 
 def _yaml_scalar(value: Any) -> str:

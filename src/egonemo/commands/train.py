@@ -1,0 +1,63 @@
+"""``egonemo train``: train an EgoNeMo preset on a dataset or a preprocess cache."""
+
+from __future__ import annotations
+
+import argparse
+
+from egonemo.commands._common import add_config_arguments, print_config
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from egonemo.model.presets import PRESET_NAMES
+
+    parser = sub.add_parser(
+        "train",
+        help="train a model (a preset of the paper) with Lightning",
+        description="Train EgoNeMo. --data is a raw dataset (JRDB layout, e.g. from "
+        "`egonemo simulate`; preprocessed into OUT/cache first) or a preprocess cache.",
+    )
+    parser.add_argument("--preset", default="motion-gs-freq-pni", choices=PRESET_NAMES)
+    parser.add_argument("--input", default="points", choices=("points", "occupancy"))
+    parser.add_argument("--data", dest="run_data", metavar="DIR", help="dataset or cache folder")
+    parser.add_argument("--out", dest="run_out", metavar="RUN_DIR", help="run folder")
+    parser.add_argument("--seed", dest="experiment_seed", type=int, help="random seed")
+    parser.add_argument("--resume", action="store_true", help="continue RUN_DIR's last.ckpt")
+    parser.add_argument("--max-epochs", dest="run_max_epochs", type=int)
+    parser.add_argument("--limit-scans", dest="run_limit_scans", type=int)
+    parser.add_argument("--workers", dest="run_workers", type=int, help="DataLoader workers")
+    parser.add_argument("--devices", dest="run_devices", help="auto, a count or a list (0,1)")
+    parser.add_argument("--strategy", dest="run_strategy", help="auto, ddp, ...")
+    parser.add_argument("--num-nodes", dest="run_num_nodes", type=int)
+    add_config_arguments(parser)
+    parser.set_defaults(run=run)
+
+
+_FLAGS = {
+    "run_data": "run.data",
+    "run_out": "run.out",
+    "experiment_seed": "experiment.seed",
+    "run_max_epochs": "run.max_epochs",
+    "run_limit_scans": "run.limit_scans",
+    "run_workers": "run.workers",
+    "run_devices": "run.devices",
+    "run_strategy": "run.strategy",
+    "run_num_nodes": "run.num_nodes",
+}
+
+
+def run(args: argparse.Namespace) -> int:
+    from egonemo.train.run import resolve_train_config, train
+
+    flag_overrides = [
+        f"{key}={getattr(args, dest)}" for dest, key in _FLAGS.items() if getattr(args, dest) is not None
+    ]
+    cfg = resolve_train_config(
+        args.preset, args.input, args.config, [*flag_overrides, *args.overrides]
+    )
+    print_config(cfg, args)
+    result = train(cfg, resume=args.resume)
+    best = "none" if result.best_val_nll is None else f"{result.best_val_nll:.3f}"
+    print(f"trained {result.epochs} epochs, {result.steps} steps; best sanity NLL {best}")
+    print(f"best checkpoint: {result.best_checkpoint}")
+    print(f"last checkpoint: {result.last_checkpoint}")
+    return 0

@@ -1,0 +1,132 @@
+"""From a dataset folder to training and validation loaders of model batches.
+
+``--data`` may be a preprocessed cache (it holds ``manifest.json``) or a raw dataset (JRDB,
+or the synthetic world, which writes JRDB): a raw one is preprocessed first into
+``<run>/cache`` (a rerun reuses what is current). The paper keeps a few training sequences
+aside as a sanity check during training; they are picked here, deterministically from the seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from collections.abc import Sequence
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Subset
+
+from egonemo.data.cache import MANIFEST_NAME, read_manifest
+from egonemo.data.dataset import DatasetConfig, ScanItem, ScanRecordDataset
+from egonemo.errors import DataError
+from egonemo.model.batch import Batch, ScanSample, collate
+from egonemo.model.presets import EgoNeMoConfig
+
+
+def is_cache(path: Path) -> bool:
+    """Whether ``path`` is a preprocessed cache (rather than a raw dataset)."""
+    return (path / MANIFEST_NAME).is_file()
+
+
+def to_sample(item: ScanItem, occupancy_input: bool) -> ScanSample:
+    """A dataset item as the model's per-scan record."""
+    motion = torch.stack(
+        [item.sample_xy[:, 0], item.sample_xy[:, 1], item.sample_speed_mps, item.sample_heading_rad],
+        dim=-1,
+    )  # (M, 4)
+    return ScanSample(
+        points=item.points,
+        motion=motion,
+        frequency_score=item.frequency,
+        visible=item.visibility,
+        occupancy=item.occupancy[None].float() if occupancy_input else None,
+    )
+
+
+class ModelCollate:
+    """``collate_fn`` turning dataset items into a model :class:`Batch` (picklable for workers)."""
+
+    def __init__(self, occupancy_input: bool) -> None:
+        self.occupancy_input = occupancy_input
+
+    def __call__(self, items: Sequence[ScanItem]) -> Batch:
+        return collate([to_sample(it, self.occupancy_input) for it in items])
+
+
+class Loaders(NamedTuple):
+    train: DataLoader[ScanItem]
+    val: DataLoader[ScanItem] | None
+    train_sequences: list[str]
+    val_sequences: list[str]
+    manifest_hash: str
+
+
+def split_sequences(sequences: Sequence[str], num_val: int, seed: int) -> tuple[list[str], list[str]]:
+    """Training and held-out sanity sequences; at least one sequence always stays in training."""
+    names = sorted(sequences)
+    num_val = min(num_val, max(len(names) - 1, 0))
+    rng = np.random.default_rng(seed)
+    val = sorted(rng.choice(names, size=num_val, replace=False).tolist()) if num_val else []
+    return [n for n in names if n not in val], val
+
+
+def build_loaders(
+    cache_dir: Path,
+    config: EgoNeMoConfig,
+    *,
+    num_val_sequences: int,
+    limit_scans: int | None,
+    workers: int,
+) -> tuple[Loaders, ScanRecordDataset]:
+    """Loaders over the cache's training split, with sanity sequences held out."""
+    manifest = read_manifest(cache_dir)
+    sequences = sorted(
+        name for name, e in manifest.items() if e.split == "train" and e.num_records > 0
+    )
+    if not sequences:
+        raise DataError(f"{cache_dir}: the cache has no training scans (split 'train')")
+    train_seqs, val_seqs = split_sequences(sequences, num_val_sequences, config.seed)
+    train_cfg = DatasetConfig(
+        splits=("train",),
+        sequences=tuple(train_seqs),
+        random_rotation=config.data.random_azimuth_rotation,
+        grid_sampling=config.loss.grid_sampling,
+        grid_cell_m=config.loss.grid_sampling_cell_m,
+        seed=config.seed,
+    )
+    dataset = ScanRecordDataset(cache_dir, train_cfg)
+    train_set: torch.utils.data.Dataset[ScanItem] = dataset
+    if limit_scans is not None and limit_scans < len(dataset):
+        train_set = Subset(dataset, range(limit_scans))
+    collate_fn = ModelCollate(config.model.input == "occupancy")
+    generator = torch.Generator().manual_seed(config.seed)
+    # Workers are not persistent: each epoch pickles the dataset afresh, so the epoch that
+    # EgoNeMoModule.on_train_epoch_start sets reaches them (new rotations and grid samples).
+    train = DataLoader(
+        train_set,
+        batch_size=config.optim.batch_size,
+        shuffle=True,
+        generator=generator,
+        num_workers=workers,
+        collate_fn=collate_fn,
+    )
+    val = None
+    if val_seqs:
+        # Every sample of the held-out sequences, unrotated: comparable from epoch to epoch.
+        val_cfg = dataclasses.replace(
+            train_cfg, sequences=tuple(val_seqs), random_rotation=False, grid_sampling=False
+        )
+        val = DataLoader(
+            ScanRecordDataset(cache_dir, val_cfg),
+            batch_size=config.optim.batch_size,
+            num_workers=workers,
+            collate_fn=collate_fn,
+            )
+    return Loaders(train, val, train_seqs, val_seqs, manifest_digest(cache_dir)), dataset
+
+
+def manifest_digest(cache_dir: Path) -> str:
+    """Short hash of a cache's manifest file, stored in checkpoints to tie them to their data."""
+    return hashlib.sha256((cache_dir / MANIFEST_NAME).read_bytes()).hexdigest()[:16]

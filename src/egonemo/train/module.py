@@ -1,0 +1,85 @@
+"""The Lightning wrapper of :class:`egonemo.model.network.EgoNeMo`: one step, one optimiser.
+
+All of the method lives in the plain ``nn.Module`` (its losses, grid sampling and presets);
+this module only adds what Lightning needs: the training and validation steps, the logged
+numbers, AdamW, moving a :class:`~egonemo.model.batch.Batch` to the device, and the egonemo
+metadata (resolved config, seed, data manifest hash) inside every Lightning checkpoint.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import lightning.pytorch as pl
+import torch
+
+from egonemo.config import config_from_dict, config_to_dict
+from egonemo.model.batch import Batch
+from egonemo.model.losses import motion_nll
+from egonemo.model.network import EgoNeMo
+from egonemo.model.presets import EgoNeMoConfig
+
+
+class EgoNeMoModule(pl.LightningModule):
+    """Trains an :class:`EgoNeMo` with the losses of its preset."""
+
+    def __init__(
+        self, config: EgoNeMoConfig, seed: int = 0, data_manifest_hash: str | None = None
+    ) -> None:
+        super().__init__()
+        self.config = config
+        self.seed = seed
+        self.data_manifest_hash = data_manifest_hash
+        self.model = EgoNeMo(config.model)
+        # Lightning writes these into hparams.yaml and every checkpoint.
+        self.save_hyperparameters(
+            {"config": config_to_dict(config), "seed": seed, "data_manifest_hash": data_manifest_hash}
+        )
+
+    def transfer_batch_to_device(
+        self, batch: Batch, device: torch.device, dataloader_idx: int
+    ) -> Batch:
+        return batch.to(device)
+
+    def on_train_epoch_start(self) -> None:
+        # New random rotations and grid samples each epoch (see ScanRecordDataset.set_epoch).
+        dataset = self.trainer.train_dataloader.dataset if self.trainer.train_dataloader else None
+        while isinstance(dataset, torch.utils.data.Subset):
+            dataset = dataset.dataset
+        if hasattr(dataset, "set_epoch"):
+            dataset.set_epoch(self.current_epoch)
+
+    def training_step(self, batch: Batch, batch_idx: int) -> torch.Tensor:
+        # Grid sampling already happened in the dataset (DatasetConfig.grid_sampling).
+        losses = self.model.compute_losses(self.model(batch), batch, self.config.loss)
+        size = len(batch.motion_mask)
+        self.log("train/loss", losses.total, prog_bar=True, batch_size=size)
+        self.log("train/motion_nll", losses.motion, batch_size=size)
+        if self.config.loss.frequency != "none":
+            self.log("train/frequency_loss", losses.frequency, batch_size=size)
+        return losses.total
+
+    def validation_step(self, batch: Batch, batch_idx: int) -> None:
+        # Every sample counts (no grid sampling) so the number is comparable across presets.
+        outputs = self.model(batch)
+        nll = motion_nll(
+            outputs.mixture, batch.motion_speed_mps, batch.motion_heading_rad, batch.motion_mask
+        )
+        samples = int(batch.motion_mask.sum())
+        self.log("val/nll", nll, prog_bar=True, batch_size=max(samples, 1), sync_dist=True)
+
+    def configure_optimizers(self) -> torch.optim.Optimizer:
+        optim = self.config.optim
+        return torch.optim.AdamW(self.parameters(), lr=optim.lr, weight_decay=optim.weight_decay)
+
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        checkpoint["egonemo"] = {
+            "config": config_to_dict(self.config),
+            "seed": self.seed,
+            "data_manifest_hash": self.data_manifest_hash,
+        }
+
+    @classmethod
+    def config_from_checkpoint(cls, checkpoint: dict[str, Any]) -> EgoNeMoConfig:
+        """The resolved config stored in a Lightning checkpoint of this module."""
+        return config_from_dict(EgoNeMoConfig, checkpoint["egonemo"]["config"])

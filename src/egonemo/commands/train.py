@@ -49,7 +49,9 @@ def run(args: argparse.Namespace) -> int:
     from egonemo.train.run import resolve_train_config, train
 
     flag_overrides = [
-        f"{key}={getattr(args, dest)}" for dest, key in _FLAGS.items() if getattr(args, dest) is not None
+        f"{key}={getattr(args, dest)}"
+        for dest, key in _FLAGS.items()
+        if getattr(args, dest) is not None
     ]
     cfg = resolve_train_config(
         args.preset, args.input, args.config, [*flag_overrides, *args.overrides]

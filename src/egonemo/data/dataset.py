@@ -35,6 +35,8 @@ class DatasetConfig:
 
     splits: tuple[str, ...] = ("train",)
     """Manifest splits to serve (``train``, ``test_known``, ``test_unknown``; SiT: ``test``...)."""
+    sequences: tuple[str, ...] = ()
+    """Only these manifest keys (``<split root>/<sequence>``) of those splits; empty: all."""
     random_rotation: bool = True
     """Turn each item by a uniform random azimuth (the paper trains under random rotations)."""
     grid_sampling: bool = True
@@ -167,8 +169,10 @@ class ScanRecordDataset(torch.utils.data.Dataset[ScanItem]):
             raise DataError(f"{self.cache_dir} holds no manifest; run `egonemo preprocess` first")
         self._shard_paths: list[Path] = []
         self._index: list[tuple[int, int]] = []
-        for _, entry in sorted(entries.items()):
+        for key, entry in sorted(entries.items()):
             if entry.shard is None or entry.split not in self.cfg.splits:
+                continue
+            if self.cfg.sequences and key not in self.cfg.sequences:
                 continue
             shard_id = len(self._shard_paths)
             self._shard_paths.append(self.cache_dir / entry.shard)

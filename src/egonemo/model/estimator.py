@@ -87,6 +87,8 @@ def load_checkpoint(path: str | os.PathLike[str]) -> tuple[dict[str, Any], EgoNe
             f"checkpoint {source} cannot be read ({type(err).__name__}: {err}); is it a "
             "complete file written by egonemo?"
         ) from err
+    if isinstance(payload, dict) and "egonemo" in payload and "pytorch-lightning_version" in payload:
+        payload = _from_lightning(payload)
     if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{source} is not an egonemo checkpoint (no format marker)")
     missing = [k for k in _REQUIRED_KEYS if k not in payload]
@@ -102,6 +104,23 @@ def load_checkpoint(path: str | os.PathLike[str]) -> tuple[dict[str, Any], EgoNe
     except ConfigError as err:
         raise CheckpointError(str(err)) from err
     return payload, config
+
+
+def _from_lightning(ckpt: dict[str, Any]) -> dict[str, Any]:
+    """A training checkpoint (``egonemo train``'s ``best.ckpt``/``last.ckpt``) as a payload."""
+    meta = ckpt["egonemo"]
+    prefix = "model."
+    return {
+        "format": CHECKPOINT_FORMAT,
+        "format_version": CHECKPOINT_VERSION,
+        "state_dict": {
+            k.removeprefix(prefix): v for k, v in ckpt["state_dict"].items() if k.startswith(prefix)
+        },
+        "config": meta["config"],
+        "seed": meta["seed"],
+        "step": ckpt.get("global_step", 0),
+        "data_manifest_hash": meta.get("data_manifest_hash"),
+    }
 
 
 def resolve_device(device: str | torch.device) -> torch.device:

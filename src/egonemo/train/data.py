@@ -33,7 +33,12 @@ def is_cache(path: Path) -> bool:
 def to_sample(item: ScanItem, occupancy_input: bool) -> ScanSample:
     """A dataset item as the model's per-scan record."""
     motion = torch.stack(
-        [item.sample_xy[:, 0], item.sample_xy[:, 1], item.sample_speed_mps, item.sample_heading_rad],
+        [
+            item.sample_xy[:, 0],
+            item.sample_xy[:, 1],
+            item.sample_speed_mps,
+            item.sample_heading_rad,
+        ],
         dim=-1,
     )  # (M, 4)
     return ScanSample(
@@ -63,7 +68,9 @@ class Loaders(NamedTuple):
     manifest_hash: str
 
 
-def split_sequences(sequences: Sequence[str], num_val: int, seed: int) -> tuple[list[str], list[str]]:
+def split_sequences(
+    sequences: Sequence[str], num_val: int, seed: int
+) -> tuple[list[str], list[str]]:
     """Training and held-out sanity sequences; at least one sequence always stays in training."""
     names = sorted(sequences)
     num_val = min(num_val, max(len(names) - 1, 0))
@@ -123,7 +130,7 @@ def build_loaders(
             batch_size=config.optim.batch_size,
             num_workers=workers,
             collate_fn=collate_fn,
-            )
+        )
     return Loaders(train, val, train_seqs, val_seqs, manifest_digest(cache_dir)), dataset
 
 

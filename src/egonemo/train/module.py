@@ -33,7 +33,11 @@ class EgoNeMoModule(pl.LightningModule):
         self.model = EgoNeMo(config.model)
         # Lightning writes these into hparams.yaml and every checkpoint.
         self.save_hyperparameters(
-            {"config": config_to_dict(config), "seed": seed, "data_manifest_hash": data_manifest_hash}
+            {
+                "config": config_to_dict(config),
+                "seed": seed,
+                "data_manifest_hash": data_manifest_hash,
+            }
         )
 
     def transfer_batch_to_device(
@@ -46,8 +50,9 @@ class EgoNeMoModule(pl.LightningModule):
         dataset = self.trainer.train_dataloader.dataset if self.trainer.train_dataloader else None
         while isinstance(dataset, torch.utils.data.Subset):
             dataset = dataset.dataset
-        if hasattr(dataset, "set_epoch"):
-            dataset.set_epoch(self.current_epoch)
+        set_epoch = getattr(dataset, "set_epoch", None)
+        if set_epoch is not None:
+            set_epoch(self.current_epoch)
 
     def training_step(self, batch: Batch, batch_idx: int) -> torch.Tensor:
         # Grid sampling already happened in the dataset (DatasetConfig.grid_sampling).

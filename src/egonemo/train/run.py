@@ -45,8 +45,8 @@ class RunConfig:
     """Processes for preprocessing a raw dataset."""
     accelerator: str = "auto"
     """Lightning accelerator: ``auto``, ``cpu``, ``gpu``..."""
-    devices: str = "auto"
-    """Lightning devices: ``auto``, a count (``4``) or a list (``0,1``)."""
+    devices: int | str = "auto"
+    """Lightning devices: ``auto``, a count (``4``) or a list of indices (``0,1``)."""
     strategy: str = "auto"
     """Lightning strategy: ``auto``, ``ddp``..."""
     num_nodes: int = 1
@@ -182,8 +182,13 @@ def train(cfg: TrainConfig, resume: bool = False) -> RunResult:
         enable_version_counter=False,
     )
     devices: Any = cfg.run.devices
-    if devices != "auto":
-        devices = [int(d) for d in devices.split(",")] if "," in devices else int(devices)
+    if isinstance(devices, str) and devices != "auto":
+        try:
+            devices = [int(d) for d in devices.split(",") if d.strip()]
+        except ValueError:
+            raise EgonemoError(
+                f"run.devices={devices!r}: expected auto, a count or 0,1,..."
+            ) from None
     trainer = pl.Trainer(
         max_epochs=cfg.run.max_epochs or exp.optim.epochs,
         accelerator=cfg.run.accelerator,
@@ -192,8 +197,9 @@ def train(cfg: TrainConfig, resume: bool = False) -> RunResult:
         num_nodes=cfg.run.num_nodes,
         default_root_dir=out,
         logger=[
-            CSVLogger(out / "logs", name="", version=""),
-            TensorBoardLogger(out / "logs", name="", version="", default_hp_metric=False),
+            # A new version folder per (re)start, so resuming never overwrites earlier logs.
+            CSVLogger(out / "logs", name="csv"),
+            TensorBoardLogger(out / "logs", name="tensorboard", default_hp_metric=False),
         ],
         callbacks=[best, periodic],
         plugins=[AtomicCheckpointIO()],

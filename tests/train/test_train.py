@@ -1,0 +1,142 @@
+"""Training end to end on hand-made JRDB sequences: checkpoints, resume, logs, estimator."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from egonemo.errors import EgonemoError
+from egonemo.model.estimator import MoDEstimator
+from egonemo.train.data import split_sequences
+from egonemo.train.run import resolve_train_config, train
+from tests.data.jrdb_fixture import floor_and_wall, small_dataset
+
+TINY = [
+    "experiment.model.pillars.channels=8",
+    "experiment.model.backbone.block_channels=[8, 8]",
+    "experiment.model.backbone.block_layers=[1, 1]",
+    "experiment.model.backbone.up_channels=8",
+    "experiment.model.backbone.out_channels=8",
+    "experiment.model.motion_head.hidden=[16, 8]",
+    "experiment.model.frequency_head.channels=[8, 8, 8]",
+    "experiment.optim.batch_size=2",
+    "run.val_sequences=1",
+    "run.checkpoint_every_n_steps=1",
+    "run.progress_bar=false",
+    "run.accelerator=cpu",
+]
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("jrdb")
+    for name in ("seq-a_0", "seq-b_0", "seq-c_0"):
+        small_dataset(root, name=name, split="train_dataset")
+    return root
+
+
+def test_split_sequences_keeps_one_for_training() -> None:
+    train_seqs, val = split_sequences(["a", "b", "c", "d"], 2, seed=0)
+    assert len(val) == 2 and sorted(train_seqs + val) == ["a", "b", "c", "d"]
+    assert split_sequences(["a", "b", "c", "d"], 2, seed=0) == (train_seqs, val)
+    assert split_sequences(["a"], 5, seed=0) == (["a"], [])
+
+
+def test_train_resume_and_estimate(dataset: Path, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    cfg = resolve_train_config(
+        "motion-gs-freq-pni",
+        "points",
+        None,
+        [*TINY, f"run.data={dataset}", f"run.out={out}", "run.max_epochs=2"],
+    )
+    result = train(cfg)
+    assert result.epochs == 2 and result.steps > 0
+    assert result.best_checkpoint == out / "checkpoints" / "best.ckpt"
+    assert result.best_checkpoint.is_file() and result.last_checkpoint.is_file()
+    assert (out / "config.yaml").is_file() and (out / "cache" / "manifest.json").is_file()
+    assert result.best_val_nll is not None and math.isfinite(result.best_val_nll)
+    rows = list(csv.DictReader((out / "logs" / "csv" / "version_0" / "metrics.csv").open()))
+    val = [float(r["val/nll"]) for r in rows if r.get("val/nll")]
+    assert len(val) == 2 and all(math.isfinite(v) for v in val)
+    ckpt = torch.load(result.last_checkpoint, weights_only=False)
+    assert ckpt["global_step"] == result.steps
+    assert ckpt["egonemo"]["seed"] == 0 and len(ckpt["egonemo"]["data_manifest_hash"]) == 16
+    assert ckpt["egonemo"]["config"]["model"]["backbone"]["out_channels"] == 8
+
+    with pytest.raises(EgonemoError, match="already holds a run"):
+        train(cfg)
+    more = resolve_train_config(
+        "motion-gs-freq-pni",
+        "points",
+        None,
+        [*TINY, f"run.data={dataset}", f"run.out={out}", "run.max_epochs=3"],
+    )
+    resumed = train(more, resume=True)
+    assert resumed.epochs == 3 and resumed.steps > result.steps
+
+    est = MoDEstimator.from_checkpoint(resumed.best_checkpoint, device="cpu")
+    field = est.estimate(floor_and_wall(np.random.default_rng(1)).astype(np.float32))
+    lp = field.log_prob(
+        np.array([[1.0, 2.0], [0.0, 0.0]]), np.array([1.0, 1.0]), np.array([0.0, 1.0])
+    )
+    assert lp.shape == (2,) and np.isfinite(lp).all()
+
+
+def test_cli_flags_resolve_into_the_config(capsys: pytest.CaptureFixture[str]) -> None:
+    from egonemo import cli
+
+    with pytest.raises(SystemExit):
+        cli.main(
+            [
+                "train",
+                "--preset",
+                "motion",
+                "--input",
+                "occupancy",
+                "--data",
+                "D",
+                "--out",
+                "R",
+                "--seed",
+                "3",
+                "--devices",
+                "2",
+                "--strategy",
+                "ddp",
+                "--num-nodes",
+                "4",
+                "--max-epochs",
+                "5",
+                "--limit-scans",
+                "7",
+                "--print-config",
+            ]
+        )
+    out = capsys.readouterr().out
+    for line in (
+        "data: D",
+        "out: R",
+        "seed: 3",
+        "devices: 2",
+        "strategy: ddp",
+        "num_nodes: 4",
+        "max_epochs: 5",
+        "limit_scans: 7",
+        "input: occupancy",
+        "frequency: none",
+        "frequency_head: null",
+    ):
+        assert line in out, line
+
+
+def test_cli_reports_missing_data(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from egonemo import cli
+
+    status = cli.main(["train", "--data", str(tmp_path / "nope"), "--out", str(tmp_path / "r")])
+    assert status == 2 and "does not exist" in capsys.readouterr().err

@@ -363,6 +363,10 @@ class SWGMM:
         """The same mixtures with a new batch shape."""
         return self._map(lambda t: t.reshape(*batch_shape, self.num_components))
 
+    def expand(self, *batch_shape: int) -> SWGMM:
+        """The same mixtures broadcast to a larger batch shape (views, no copies)."""
+        return self._map(lambda t: t.expand(*batch_shape, self.num_components))
+
     def to(
         self, device: torch.device | str | None = None, dtype: torch.dtype | None = None
     ) -> SWGMM:

@@ -37,6 +37,7 @@ def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("jrdb")
     for name in ("seq-a_0", "seq-b_0", "seq-c_0"):
         small_dataset(root, name=name, split="train_dataset")
+    small_dataset(root, name="seq-t_0", split="test_dataset")  # an unknown location
     return root
 
 
@@ -140,3 +141,78 @@ def test_cli_reports_missing_data(tmp_path: Path, capsys: pytest.CaptureFixture[
 
     status = cli.main(["train", "--data", str(tmp_path / "nope"), "--out", str(tmp_path / "r")])
     assert status == 2 and "does not exist" in capsys.readouterr().err
+
+
+def test_evaluate_scores_model_and_reference(dataset: Path, tmp_path: Path) -> None:
+    from egonemo.commands.evaluate import EvaluateConfig, evaluate
+    from egonemo.evaluate import format_table
+
+    out = tmp_path / "run"
+    cfg = resolve_train_config(
+        "motion",
+        "points",
+        None,
+        [*TINY, f"run.data={dataset}", f"run.out={out}", "run.max_epochs=1"],
+    )
+    result = train(cfg)
+    assert result.best_checkpoint is not None
+    rows = evaluate(
+        EvaluateConfig(
+            checkpoints=(str(result.best_checkpoint),),
+            data=str(out / "cache"),
+            splits=("test_unknown",),
+            reference_max_samples=500,
+        ),
+        progress=False,
+    )
+    assert [(r.method, r.split) for r in rows] == [
+        ("position-agnostic reference", "test_unknown"),
+        ("run", "test_unknown"),
+    ]
+    for r in rows:
+        assert r.num_scans == 4 and math.isfinite(r.nll) and math.isfinite(r.nll_fixed_heading)
+    table = format_table(rows)
+    assert "| position-agnostic reference |" in table and "test_unknown NLL" in table
+
+
+def test_scan_scores_average_cells_then_scans() -> None:
+    from egonemo.data.records import ScanRecord
+    from egonemo.evaluate import score_scans, summarize
+    from egonemo.mixture import SWGMM
+    from egonemo.reference import ConstantField
+
+    mix = SWGMM([1.0], [1.0], [0.0], [[[0.04, 0.0], [0.0, 0.25]]])
+    field = ConstantField(mix)
+
+    def record(xy: list[list[float]], speed: list[float]) -> ScanRecord:
+        n = len(xy)
+        return ScanRecord(
+            sequence="s",
+            frame_id=0,
+            t_s=0.0,
+            world_T_base=np.eye(4),
+            points=np.zeros((0, 4), np.float32),
+            sample_xy=np.array(xy, np.float32),
+            sample_speed_mps=np.array(speed, np.float32),
+            sample_heading_rad=np.zeros(n, np.float32),
+            sample_t_s=np.zeros(n),
+            sample_track_id=np.zeros(n, np.int64),
+            frequency=np.zeros((100, 100), np.float32),
+            visibility=np.ones((100, 100), bool),
+            occupancy=np.zeros((100, 100), bool),
+            ground_z_m=-0.74,
+        )
+
+    def nll(speed: float) -> float:  # −log N(speed; 1, 0.2²) − log N(0; 0, 0.5²), by hand
+        return 0.5 * ((speed - 1) / 0.2) ** 2 + math.log(2 * math.pi * 0.2 * 0.5)
+
+    # Two samples in one 0.5 m cell, one in another, one outside the central 10 m (ignored).
+    a = record([[0.1, 0.1], [0.2, 0.3], [3.0, 3.0], [7.0, 0.0]], [1.0, 1.2, 0.6, 5.0])
+    b = record([[1.0, 1.0]], [1.0])
+    scores = score_scans(lambda r: field, [a, b, record([], [])])
+    expected_a = 0.5 * (0.5 * (nll(1.0) + nll(1.2)) + nll(0.6))
+    assert [s.nll for s in scores] == pytest.approx([expected_a, nll(1.0)])
+    assert [s.num_samples for s in scores] == [3, 1]
+    total = summarize("ref", "x", scores)
+    assert total.nll == pytest.approx(0.5 * (expected_a + nll(1.0)))
+    assert total.num_scans == 2 and total.num_samples == 4

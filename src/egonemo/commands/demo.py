@@ -43,6 +43,7 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from egonemo.mixture import SWGMM
+    from egonemo.reference import fit_swgmm
 
     cfg = resolve_config(DemoConfig, args)
     gen = torch.Generator().manual_seed(cfg.seed)
@@ -61,23 +62,16 @@ def run(args: argparse.Namespace) -> int:
     fit_a, test_a = heading[: cfg.num_samples], heading[cfg.num_samples :]
 
     print(f"[1/3] drew {2 * cfg.num_samples} velocities from a two-way corridor flow")
-    raw = SWGMM.raw_bias_init(cfg.num_components).to(torch.float64)
-    raw = (raw + 0.1 * torch.randn(raw.shape, generator=gen, dtype=torch.float64)).requires_grad_()
-    optim = torch.optim.Adam([raw], lr=cfg.learning_rate)
     start = time.perf_counter()
-    for _ in range(cfg.steps):
-        optim.zero_grad()
-        mix = SWGMM.from_raw(raw, cfg.num_components)
-        loss = -mix.log_prob(fit_s, fit_a).mean()
-        loss.backward()  # type: ignore[no-untyped-call]
-        optim.step()
+    fitted = fit_swgmm(
+        fit_s, fit_a, cfg.num_components, cfg.steps, cfg.learning_rate, seed=cfg.seed
+    )
     elapsed = time.perf_counter() - start
     print(
         f"[2/3] fitted a K={cfg.num_components} SWGMM by Adam: {cfg.steps} steps in {elapsed:.1f} s"
     )
 
     with torch.no_grad():
-        fitted = SWGMM.from_raw(raw, cfg.num_components)
         nll_fit = -fitted.log_prob(test_s, test_a).mean().item()
         nll_true = -truth.log_prob(test_s, test_a).mean().item()
         std = test_s.std().item()

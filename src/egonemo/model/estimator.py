@@ -87,7 +87,11 @@ def load_checkpoint(path: str | os.PathLike[str]) -> tuple[dict[str, Any], EgoNe
             f"checkpoint {source} cannot be read ({type(err).__name__}: {err}); is it a "
             "complete file written by egonemo?"
         ) from err
-    if isinstance(payload, dict) and "egonemo" in payload and "pytorch-lightning_version" in payload:
+    if (
+        isinstance(payload, dict)
+        and "egonemo" in payload
+        and "pytorch-lightning_version" in payload
+    ):
         payload = _from_lightning(payload)
     if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{source} is not an egonemo checkpoint (no format marker)")

@@ -25,11 +25,6 @@ from egonemo.model.batch import Batch, ScanSample, collate
 from egonemo.model.presets import EgoNeMoConfig
 
 
-def is_cache(path: Path) -> bool:
-    """Whether ``path`` is a preprocessed cache (rather than a raw dataset)."""
-    return (path / MANIFEST_NAME).is_file()
-
-
 def to_sample(item: ScanItem, occupancy_input: bool) -> ScanSample:
     """A dataset item as the model's per-scan record."""
     motion = torch.stack(

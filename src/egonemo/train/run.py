@@ -9,7 +9,6 @@ training is Lightning's DDP (``devices``, ``strategy``, ``num_nodes``).
 
 from __future__ import annotations
 
-import dataclasses
 import io
 import os
 from dataclasses import dataclass, field
@@ -20,6 +19,7 @@ import torch
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 
 from egonemo.config import atomic_write_bytes, load_config, save_config
+from egonemo.datasets import ensure_cache
 from egonemo.errors import EgonemoError
 from egonemo.model.presets import EgoNeMoConfig, preset
 
@@ -97,36 +97,6 @@ class AtomicCheckpointIO(TorchCheckpointIO):
         atomic_write_bytes(Path(path), buffer.getvalue())
 
 
-def prepare_data(cfg: TrainConfig) -> Path:
-    """The cache to train from: ``run.data`` itself, or a raw dataset preprocessed into the run."""
-    from egonemo.data.preprocess import PreprocessConfig, preprocess
-    from egonemo.train.data import is_cache
-
-    data = Path(cfg.run.data)
-    if not cfg.run.data:
-        raise EgonemoError("no training data: pass --data DIR (a dataset or a preprocess cache)")
-    if not data.exists():
-        raise EgonemoError(f"--data {data} does not exist")
-    if is_cache(data):
-        return data
-    cache = Path(cfg.run.out) / "cache"
-    records = dataclasses.replace(
-        PreprocessConfig().records, scan_every=cfg.experiment.data.frame_stride
-    )
-    summary = preprocess(
-        data,
-        cache,
-        dataclasses.replace(PreprocessConfig(), records=records),
-        workers=cfg.run.preprocess_workers,
-        progress=cfg.run.progress_bar,
-    )
-    print(
-        f"preprocessed {data} into {cache}: {summary.num_records} scans, "
-        f"{summary.num_samples} motion samples, {len(summary.warnings)} warnings"
-    )
-    return cache
-
-
 def train(cfg: TrainConfig, resume: bool = False) -> RunResult:
     """Run (or resume) training; returns where the checkpoints are and the best validation NLL."""
     import lightning.pytorch as pl
@@ -148,7 +118,13 @@ def train(cfg: TrainConfig, resume: bool = False) -> RunResult:
         )
     out.mkdir(parents=True, exist_ok=True)
     save_config(cfg, out / "config.yaml")
-    cache = prepare_data(cfg)
+    cache = ensure_cache(
+        cfg.run.data,
+        out / "cache",
+        scan_every=cfg.experiment.data.frame_stride,
+        workers=cfg.run.preprocess_workers,
+        progress=cfg.run.progress_bar,
+    )
     exp = cfg.experiment
     loaders, _ = build_loaders(
         cache,

@@ -9,6 +9,7 @@ from pathlib import Path
 from egonemo.commands._common import add_config_arguments, resolve_config
 from egonemo.data.records import ScanRecord
 from egonemo.evaluate import SplitScore
+from egonemo.field import MoDField
 
 
 @dataclass(frozen=True)
@@ -107,11 +108,13 @@ def evaluate(cfg: EvaluateConfig, progress: bool = True) -> list[SplitScore]:
             scores = score_scans(lambda r: reference, recs, std, cfg.floor_log_prob)
             rows.append(summarize("position-agnostic reference", split, scores))
     for name, ckpt in zip(names, cfg.checkpoints, strict=True):
-        estimate = MoDEstimator.from_checkpoint(ckpt, device=cfg.device).estimate
+        estimator = MoDEstimator.from_checkpoint(ckpt, device=cfg.device)
+
+        def field_of(rec: ScanRecord, est: MoDEstimator = estimator) -> MoDField:
+            return est.estimate(np.asarray(rec.points))
+
         for split, recs in by_split.items():
-            scores = score_scans(
-                lambda r, f=estimate: f(np.asarray(r.points)), recs, std, cfg.floor_log_prob
-            )
+            scores = score_scans(field_of, recs, std, cfg.floor_log_prob)
             rows.append(summarize(name, split, scores))
     return rows
 

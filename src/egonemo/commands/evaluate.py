@@ -5,11 +5,14 @@ from __future__ import annotations
 import argparse
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from egonemo.commands._common import add_config_arguments, resolve_config
-from egonemo.data.records import ScanRecord
-from egonemo.evaluate import SplitScore
-from egonemo.field import MoDField
+
+if TYPE_CHECKING:
+    from egonemo.data.records import ScanRecord
+    from egonemo.evaluate import SplitScore
+    from egonemo.field import MoDField
 
 
 @dataclass(frozen=True)

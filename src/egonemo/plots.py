@@ -1,0 +1,346 @@
+"""The paper's pictures, each a function drawing on a given matplotlib Axes.
+
+- :func:`plot_motion_map`: velocity modes as arrows on a grid; opacity = mixture weight,
+  length = speed, hue = heading on the cyclic ``hsv`` colormap (right red, up light green,
+  left cyan, down purple, as in the paper), with :func:`add_colour_wheel` as its legend.
+- :func:`plot_frequency_map`, :func:`plot_visibility`: BEV maps on the crop.
+- :func:`plot_lidar_bev`: a scan from above, coloured by height from navy to yellow.
+- :func:`plot_nll_map`: the per-cell mean NLL of test samples.
+- :func:`plot_flow`: the observed (or simulated ground-truth) flow, per-cell mean velocity.
+- :func:`plot_training_curves`: losses and the sanity NLL from a run's CSV logs.
+
+Functions take results (fields, arrays, run folders) and an Axes and return the Axes; they
+never create figures or save files, so callers compose them (the CLI and the demo report do).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import numpy.typing as npt
+import torch
+from matplotlib.axes import Axes
+from matplotlib.colors import Colormap
+
+from egonemo.data.grid import CROP_EXTENT
+from egonemo.field import MoDField
+
+Extent = tuple[float, float, float, float]
+"""``(x_min, x_max, y_min, y_max)`` in metres, base frame."""
+
+CENTRAL_EXTENT: Extent = (-5.0, 5.0, -5.0, 5.0)
+"""The paper's evaluation region."""
+
+HEADING_CMAP = "hsv"
+"""Cyclic colormap of headings: 0 red, π/2 light green, π cyan, 3π/2 purple."""
+
+
+def heading_colours(
+    heading_rad: npt.ArrayLike, alpha: npt.ArrayLike | None = None, cmap: str = HEADING_CMAP
+) -> np.ndarray:
+    """RGBA ``(N, 4)`` of headings on the cyclic colormap, with optional opacities ``(N,)``."""
+    h = np.mod(np.asarray(heading_rad, dtype=float), 2 * math.pi) / (2 * math.pi)
+    colours = np.asarray(plt.get_cmap(cmap)(h), dtype=float).reshape(-1, 4)
+    if alpha is not None:
+        colours[:, 3] = np.clip(np.asarray(alpha, dtype=float).reshape(-1), 0.0, 1.0)
+    return colours
+
+
+def grid_centres(extent: Extent, cell_m: float) -> np.ndarray:
+    """``(M, 2)`` centres of ``cell_m`` cells tiling ``extent``, row by row."""
+    x0, x1, y0, y1 = extent
+    xs = np.arange(x0 + cell_m / 2, x1, cell_m)
+    ys = np.arange(y0 + cell_m / 2, y1, cell_m)
+    gx, gy = np.meshgrid(xs, ys)
+    return np.stack([gx.ravel(), gy.ravel()], axis=-1)
+
+
+def mode_arrows(
+    field: MoDField, extent: Extent, cell_m: float = 0.5, min_weight: float = 0.05
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Positions ``(A, 2)``, speeds, headings and weights ``(A,)`` of the modes to draw.
+
+    One arrow per component heavier than ``min_weight`` at each cell centre where the field
+    has support.
+    """
+    centres = grid_centres(extent, cell_m)
+    centres = centres[np.asarray(field.contains(centres), dtype=bool)]
+    if len(centres) == 0:
+        empty = np.zeros(0)
+        return np.zeros((0, 2)), empty, empty, empty
+    with torch.inference_mode():
+        arr = field.query(centres).to_numpy()
+    keep = arr.weights > min_weight  # (M, K)
+    cell = np.broadcast_to(np.arange(len(centres))[:, None], keep.shape)[keep]
+    return centres[cell], arr.mean_speed_mps[keep], arr.mean_heading_rad[keep], arr.weights[keep]
+
+
+def _arrows(
+    ax: Axes,
+    xy: np.ndarray,
+    speed: np.ndarray,
+    heading: np.ndarray,
+    alpha: np.ndarray,
+    scale_m_per_mps: float,
+    width: float,
+) -> None:
+    length = scale_m_per_mps * np.maximum(speed, 0.0)
+    ax.quiver(
+        xy[:, 0],
+        xy[:, 1],
+        length * np.cos(heading),
+        length * np.sin(heading),
+        color=heading_colours(heading, alpha),
+        angles="xy",
+        scale_units="xy",
+        scale=1.0,
+        width=width,
+        pivot="tail",
+        zorder=3,
+    )
+
+
+def _frame(ax: Axes, extent: Extent, title: str | None) -> Axes:
+    ax.set_xlim(extent[0], extent[1])
+    ax.set_ylim(extent[2], extent[3])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+def plot_motion_map(
+    ax: Axes,
+    field: MoDField,
+    extent: Extent = CROP_EXTENT,
+    cell_m: float = 0.5,
+    min_weight: float = 0.05,
+    scale_m_per_mps: float = 0.35,
+    title: str | None = "motion map",
+) -> Axes:
+    """Velocity modes of ``field`` as arrows on a ``cell_m`` grid over ``extent``."""
+    xy, speed, heading, weight = mode_arrows(field, extent, cell_m, min_weight)
+    _arrows(ax, xy, speed, heading, weight, scale_m_per_mps, width=0.004)
+    ax.plot(0.0, 0.0, marker="^", color="k", ms=8, zorder=4)  # the sensor
+    return _frame(ax, extent, title)
+
+
+def add_colour_wheel(
+    ax: Axes,
+    bounds: tuple[float, float, float, float] = (0.78, 0.78, 0.2, 0.2),
+    cmap: str = HEADING_CMAP,
+) -> Axes:
+    """A heading colour wheel inset into ``ax`` (``bounds`` in axes fractions); returns it."""
+    wheel = ax.inset_axes(bounds, projection="polar")
+    theta = np.linspace(0.0, 2 * math.pi, 181)
+    radius = np.array([0.55, 1.0])
+    t, _ = np.meshgrid(theta, radius)
+    wheel.pcolormesh(
+        theta, radius, t[:-1, :-1], cmap=cmap, vmin=0.0, vmax=2 * math.pi, shading="flat"
+    )
+    wheel.set_yticks([])
+    wheel.set_xticks(np.radians([0, 90, 180, 270]))
+    wheel.set_xticklabels(["0°", "90°", "180°", "270°"], fontsize=6)
+    wheel.tick_params(pad=-2)
+    wheel.set_facecolor((1, 1, 1, 0))
+    return wheel
+
+
+def _bev_image(
+    ax: Axes,
+    image: np.ndarray,
+    cmap: str | Colormap,
+    vmin: float,
+    vmax: float,
+    extent: Extent,
+    title: str | None,
+    colorbar_label: str | None,
+) -> Axes:
+    im = ax.imshow(
+        np.asarray(image, dtype=float),
+        origin="lower",
+        extent=extent,
+        cmap=cmap,
+        vmin=vmin,
+        vmax=vmax,
+        interpolation="nearest",
+    )
+    if colorbar_label is not None:
+        ax.figure.colorbar(im, ax=ax, fraction=0.046, pad=0.04, label=colorbar_label)
+    return _frame(ax, extent, title)
+
+
+def plot_frequency_map(
+    ax: Axes,
+    frequency: npt.ArrayLike,
+    extent: Extent = CROP_EXTENT,
+    title: str | None = "frequency",
+) -> Axes:
+    """A ``(H, W)`` frequency score map in [0, 1], indexed ``[iy, ix]`` over the crop."""
+    return _bev_image(ax, np.asarray(frequency), "magma", 0.0, 1.0, extent, title, "score")
+
+
+def plot_visibility(
+    ax: Axes, visible: npt.ArrayLike, extent: Extent = CROP_EXTENT, title: str | None = "visibility"
+) -> Axes:
+    """A ``(H, W)`` visibility mask (white: seen, black: beyond the farthest return)."""
+    return _bev_image(ax, np.asarray(visible, dtype=float), "gray", 0.0, 1.0, extent, title, None)
+
+
+def plot_lidar_bev(
+    ax: Axes,
+    points: npt.ArrayLike,
+    extent: Extent = CROP_EXTENT,
+    z_range_m: tuple[float, float] | None = None,
+    point_size: float = 0.4,
+    title: str | None = "LiDAR (bird's-eye view)",
+) -> Axes:
+    """A scan ``(N, 3+)`` from above, coloured by height from navy (low) to yellow (high)."""
+    p = np.asarray(points, dtype=float)
+    x0, x1, y0, y1 = extent
+    inside = (p[:, 0] >= x0) & (p[:, 0] < x1) & (p[:, 1] >= y0) & (p[:, 1] < y1)
+    p = p[inside]
+    lo, hi = (
+        z_range_m
+        if z_range_m is not None
+        else (
+            (float(np.percentile(p[:, 2], 1)), float(np.percentile(p[:, 2], 99)))
+            if len(p)
+            else (0.0, 1.0)
+        )
+    )
+    order = np.argsort(p[:, 2])  # high points on top
+    sc = ax.scatter(
+        p[order, 0], p[order, 1], c=p[order, 2], s=point_size, cmap="cividis", vmin=lo, vmax=hi,
+        linewidths=0, rasterized=True,
+    )  # fmt: skip
+    ax.figure.colorbar(sc, ax=ax, fraction=0.046, pad=0.04, label="z [m]")
+    ax.set_facecolor("black")
+    return _frame(ax, extent, title)
+
+
+def cell_means(
+    xy: npt.ArrayLike, values: npt.ArrayLike, extent: Extent, cell_m: float
+) -> np.ndarray:
+    """``(H, W)`` mean of ``values (N,)`` at ``xy (N, 2)`` per cell of ``extent`` (NaN: empty)."""
+    pos = np.asarray(xy, dtype=float)
+    cell, ok, (h, w) = _cells(pos, extent, cell_m)
+    counts = np.bincount(cell, minlength=w * h)
+    sums = np.bincount(cell, weights=np.asarray(values, dtype=float)[ok], minlength=w * h)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(counts > 0, sums / counts, np.nan).reshape(h, w)
+
+
+def plot_nll_map(
+    ax: Axes,
+    xy: npt.ArrayLike,
+    nll: npt.ArrayLike,
+    extent: Extent = CENTRAL_EXTENT,
+    cell_m: float = 0.5,
+    vmax: float | None = None,
+    title: str | None = "NLL per cell",
+) -> Axes:
+    """Per-cell mean NLL of test samples (the cells the paper's score averages)."""
+    image = cell_means(xy, nll, extent, cell_m)
+    finite = image[np.isfinite(image)]
+    top = vmax if vmax is not None else (float(np.percentile(finite, 95)) if len(finite) else 1.0)
+    low = float(finite.min()) if len(finite) else 0.0
+    return _bev_image(ax, image, "viridis", min(low, top - 1e-6), top, extent, title, "NLL [nats]")
+
+
+def plot_flow(
+    ax: Axes,
+    xy: npt.ArrayLike,
+    speed_mps: npt.ArrayLike,
+    heading_rad: npt.ArrayLike,
+    extent: Extent = CROP_EXTENT,
+    cell_m: float = 1.0,
+    scale_m_per_mps: float = 0.6,
+    title: str | None = "observed flow",
+) -> Axes:
+    """Per-cell mean velocity of motion samples as arrows (opacity grows with the count)."""
+    pos = np.asarray(xy, dtype=float)
+    speed = np.asarray(speed_mps, dtype=float)
+    heading = np.asarray(heading_rad, dtype=float)
+    vx = cell_means(pos, speed * np.cos(heading), extent, cell_m)
+    vy = cell_means(pos, speed * np.sin(heading), extent, cell_m)
+    iy, ix = np.nonzero(np.isfinite(vx))
+    x0, _, y0, _ = extent
+    centres = np.stack([x0 + (ix + 0.5) * cell_m, y0 + (iy + 0.5) * cell_m], axis=-1)
+    u, v = vx[iy, ix], vy[iy, ix]
+    n = _cell_counts(pos, extent, cell_m)[iy, ix]
+    alpha = 0.3 + 0.7 * np.log1p(n) / np.log1p(max(int(n.max(initial=1)), 1))
+    _arrows(ax, centres, np.hypot(u, v), np.arctan2(v, u), alpha, scale_m_per_mps, width=0.005)
+    return _frame(ax, extent, title)
+
+
+def _cells(
+    xy: np.ndarray, extent: Extent, cell_m: float
+) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
+    """Flat cell index of each position inside ``extent``, the inside mask, and (H, W)."""
+    x0, x1, y0, y1 = extent
+    w, h = round((x1 - x0) / cell_m), round((y1 - y0) / cell_m)
+    ix = np.floor((xy[:, 0] - x0) / cell_m).astype(int)
+    iy = np.floor((xy[:, 1] - y0) / cell_m).astype(int)
+    ok = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h)
+    return iy[ok] * w + ix[ok], ok, (h, w)
+
+
+def _cell_counts(xy: np.ndarray, extent: Extent, cell_m: float) -> np.ndarray:
+    cell, _, (h, w) = _cells(xy, extent, cell_m)
+    return np.bincount(cell, minlength=w * h).reshape(h, w)
+
+
+def read_metrics(run_dir: str | Path) -> list[dict[str, str]]:
+    """Rows of every ``logs/csv/version_*/metrics.csv`` of a run, in order of version."""
+    files = sorted(
+        Path(run_dir).glob("logs/csv/version_*/metrics.csv"),
+        key=lambda p: int(p.parent.name.removeprefix("version_")),
+    )
+    rows: list[dict[str, str]] = []
+    for f in files:
+        with f.open() as handle:
+            rows += list(csv.DictReader(handle))
+    return rows
+
+
+def plot_training_curves(
+    ax: Axes, run_dirs: dict[str, str | Path], title: str | None = "training"
+) -> Axes:
+    """Training loss per step (thin) and sanity NLL per epoch (markers) of named runs."""
+    for i, (name, run_dir) in enumerate(run_dirs.items()):
+        colour = f"C{i}"
+        rows = read_metrics(run_dir)
+        train = [(float(r["step"]), float(r["train/loss"])) for r in rows if r.get("train/loss")]
+        val = [(float(r["step"]), float(r["val/nll"])) for r in rows if r.get("val/nll")]
+        if train:
+            ax.plot(
+                *zip(*train, strict=True),
+                color=colour,
+                lw=0.8,
+                alpha=0.6,
+                label=f"{name} train loss",
+            )
+        if val:
+            ax.plot(
+                *zip(*val, strict=True),
+                "o-",
+                color=colour,
+                lw=1.5,
+                ms=4,
+                label=f"{name} sanity NLL",
+            )
+    ax.set_xlabel("step")
+    ax.set_ylabel("nats")
+    ax.grid(alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize="small")
+    if title:
+        ax.set_title(title)
+    return ax

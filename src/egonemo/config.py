@@ -76,9 +76,10 @@ def config_from_dict(cls: type[T], data: Mapping[str, Any], source: str = "confi
         return dacite.from_dict(cls, dict(data), config=_DACITE_CONFIG)
     except dacite.WrongTypeError as err:
         expected = _type_name(err.field_type)
+        value = err.value.value if isinstance(err.value, _Rejected) else err.value
         raise ConfigError(
             f"{source}: field '{err.field_path}' expects {expected}, "
-            f"got {err.value!r} ({type(err.value).__name__})"
+            f"got {value!r} ({type(value).__name__})"
         ) from err
     except dacite.MissingValueError as err:
         raise ConfigError(f"{source}: field '{err.field_path}' is required") from err
@@ -166,17 +167,35 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
 # --------------------------------------------------------------------------- internals
 
 
+class _Rejected:
+    """A value a hook refused, carried to the error message unchanged."""
+
+    def __init__(self, value: Any) -> None:
+        self.value = value
+
+
 def _float_hook(value: Any) -> Any:
-    # YAML writes 1 and 1.0 differently; a float field should accept both, but not a bool.
-    if isinstance(value, int) and not isinstance(value, bool):
+    # A float field accepts ints and the strings YAML 1.1 leaves unparsed ("3e-4"); not bools.
+    if isinstance(value, bool):
+        return _Rejected(value)
+    if isinstance(value, int):
         return float(value)
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
     return value
+
+
+def _int_hook(value: Any) -> Any:
+    return _Rejected(value) if isinstance(value, bool) else value
 
 
 _DACITE_CONFIG = dacite.Config(
     strict=True,
     cast=[tuple, Path, enum.Enum],
-    type_hooks={float: _float_hook},
+    type_hooks={float: _float_hook, int: _int_hook},
 )
 
 

@@ -87,7 +87,8 @@ def yaw_from_quaternion(quat_xyzw: npt.ArrayLike) -> FloatArray:
     if q.shape[-1] != 4:
         raise ValueError(f"quaternion must have 4 components (x, y, z, w), got shape {q.shape}")
     x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return wrap_angle(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+    # Homogeneous in q (w² + x² − y² − z² rather than 1 − 2(y² + z²)), so any norm works.
+    return wrap_angle(np.arctan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z))
 
 
 def quaternion_from_yaw(yaw_rad: npt.ArrayLike) -> FloatArray:

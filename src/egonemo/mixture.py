@@ -454,30 +454,41 @@ class SWGMM:
         heading: TensorLike,
         speed_var: TensorLike,
         heading_var: TensorLike,
+        centre_windings: Sequence[int] = (0,),
     ) -> SWGMM:
         """The normalised product of this mixture with an axis-aligned Gaussian, in closed form.
 
         The Gaussian, centred at (``speed``, ``heading``) with variances ``speed_var`` and
-        ``heading_var`` (all broadcastable to ``(...)``), is wrapped like the mixture. For each
-        component its copy nearest to the component mean is used, so component k becomes
+        ``heading_var`` (all broadcastable to ``(...)``), is wrapped like the mixture. Each
+        copy of its centre, m_kd = (speed, μ_θk + wrap(heading − μ_θk) + 2πd) for d in
+        ``centre_windings``, turns component k into a Gaussian component
 
-            Σ'_k = Σ_k − Σ_k (Σ_k + S)⁻¹ Σ_k,   μ'_k = μ_k + Σ_k (Σ_k + S)⁻¹ (m_k − μ_k),
-            w'_k ∝ w_k N(m_k; μ_k, Σ_k + S),
+            Σ'_kd = Σ_k − Σ_k (Σ_k + S)⁻¹ Σ_k,   μ'_kd = μ_k + Σ_k (Σ_k + S)⁻¹ (m_kd − μ_k),
+            w'_kd ∝ w_k N(m_kd; μ_k, Σ_k + S),   S = diag(speed_var, heading_var).
 
-        with S = diag(speed_var, heading_var) and m_k the centre shifted by a multiple of 2π to
-        lie within π of μ_k. The copies left out carry relative weight of order
-        exp(−(2π)² / (2 (σ²_θk + heading_var))), negligible for the tight transition Gaussians
-        the trajectory predictor uses. K is kept, so each posterior mode continues its prior mode.
+        The default keeps only the copy within π of each component mean, so K is kept and
+        posterior mode k continues prior mode k; a left-out copy at residual r carries relative
+        weight exp(−((2π − |r|)² − r²) / (2 (σ²_θk + heading_var))) within component k,
+        negligible unless both the component and the transition are broad or the component lies
+        opposite the centre (where its posterior weight is small anyway).
+        ``centre_windings=(-1, 0, 1)`` gives the product up to the winding truncation, with K·3
+        components ordered component-major.
         """
         like = self.log_weights
-        m_s = _as_tensor(speed, like=like)[..., None]
+        shifts = TWO_PI * torch.tensor(tuple(centre_windings), dtype=self.dtype, device=self.device)
+        m_s = _as_tensor(speed, like=like)[..., None, None]
         a0 = _as_tensor(heading, like=like)[..., None]
-        v_s = _as_tensor(speed_var, like=like)[..., None]
-        v_a = _as_tensor(heading_var, like=like)[..., None]
-        d_s = m_s - self.mean_speed  # (..., K)
-        d_a = wrap_residual(a0 - self.mean_heading)
-        var_s, var_a = self.std_speed**2, self.std_heading**2
-        c = self.rho * self.std_speed * self.std_heading
+        v_s = _as_tensor(speed_var, like=like)[..., None, None]
+        v_a = _as_tensor(heading_var, like=like)[..., None, None]
+
+        def per_copy(t: Tensor) -> Tensor:  # (..., K) -> (..., K, 1)
+            return t[..., None]
+
+        mean_s, mean_a = per_copy(self.mean_speed), per_copy(self.mean_heading)
+        d_s = m_s - mean_s  # (..., K, 1)
+        d_a = wrap_residual(a0 - self.mean_heading)[..., None] + shifts  # (..., K, W)
+        var_s, var_a = per_copy(self.std_speed) ** 2, per_copy(self.std_heading) ** 2
+        c = per_copy(self.rho * self.std_speed * self.std_heading)
         # A = Σ + S and its closed-form 2x2 inverse.
         a11, a22, a12 = var_s + v_s, var_a + v_a, c
         det = a11 * a22 - a12 * a12
@@ -487,18 +498,28 @@ class SWGMM:
         g12 = var_s * i12 + c * i22
         g21 = c * i11 + var_a * i12
         g22 = c * i12 + var_a * i22
-        new_speed = self.mean_speed + g11 * d_s + g12 * d_a
-        new_heading = self.mean_heading + g21 * d_s + g22 * d_a
+        new_speed = mean_s + g11 * d_s + g12 * d_a
+        new_heading = mean_a + g21 * d_s + g22 * d_a
         # Σ' = Σ − G Σ.
-        new_var_s = var_s - (g11 * var_s + g12 * c)
-        new_var_a = var_a - (g21 * c + g22 * var_a)
-        new_c = c - (g11 * c + g12 * var_a)
-        std_s, std_a = torch.sqrt(new_var_s), torch.sqrt(new_var_a)
-        std_a11, std_a22 = torch.sqrt(a11), torch.sqrt(a22)
-        log_evidence = _log_normal_2d(d_s, d_a, std_a11, std_a22, a12 / (std_a11 * std_a22))
-        log_w = torch.log_softmax(self.log_weights + log_evidence, dim=-1)
+        std_s = torch.sqrt(var_s - (g11 * var_s + g12 * c))
+        std_a = torch.sqrt(var_a - (g21 * c + g22 * var_a))
+        new_rho = (c - (g11 * c + g12 * var_a)) / (std_s * std_a)
+        sqrt_a11, sqrt_a22 = torch.sqrt(a11), torch.sqrt(a22)
+        log_evidence = _log_normal_2d(d_s, d_a, sqrt_a11, sqrt_a22, a12 / (sqrt_a11 * sqrt_a22))
+        log_w = per_copy(self.log_weights) + log_evidence  # (..., K, W)
+        shape = log_w.shape
+
+        def flat(t: Tensor) -> Tensor:
+            return t.expand(shape).flatten(-2)
+
         return SWGMM._from_parts(
-            log_w, new_speed, new_heading, std_s, std_a, new_c / (std_s * std_a), self.windings
+            torch.log_softmax(flat(log_w), dim=-1),
+            flat(new_speed),
+            flat(new_heading),
+            flat(std_s),
+            flat(std_a),
+            flat(new_rho),
+            self.windings,
         )
 
     # ------------------------------------------------------------------ export

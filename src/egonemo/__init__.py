@@ -8,6 +8,7 @@ from __future__ import annotations
 from importlib.metadata import PackageNotFoundError, version
 
 from egonemo.config import ConfigError, load_config
+from egonemo.data.jrdb import load_sequence
 from egonemo.errors import DataError, EgonemoError
 from egonemo.mixture import SWGMM, Modes
 
@@ -24,4 +25,5 @@ __all__ = [
     "Modes",
     "__version__",
     "load_config",
+    "load_sequence",
 ]

@@ -1,0 +1,138 @@
+"""Robot odometry: the pose ``world_T_base`` of the base frame at each point-cloud frame.
+
+Two sources, both planar in practice: the HST-style JSON (``{"odometry": {"000000.pcd":
+{"position": {x, y, z}, "orientation": {x, y, z, w}}}}``, as HST's
+``extract_robot_odometry_from_rosbag.py`` writes it) and the sequence's ROS1 bag, read through
+``rosbags`` with the message nearest to each point-cloud timestamp (HST's rule). Poses at frames
+without odometry are interpolated in SE(2) between the nearest frames that have it.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from egonemo.errors import DataError
+from egonemo.geometry import (
+    angle_difference,
+    pose_from_translation_quaternion,
+    pose_from_xy_yaw,
+    yaw_from_pose,
+)
+
+DEFAULT_ODOMETRY_TOPIC = "segway/feedback/wheel_odometry"
+
+
+def read_hst_odometry(path: Path) -> dict[int, np.ndarray]:
+    """Poses ``(4, 4)`` keyed by frame index from an HST-style odometry JSON."""
+    try:
+        raw = json.loads(Path(path).read_text())
+    except OSError as err:
+        raise DataError(f"cannot read odometry {path}: {err.strerror}") from err
+    except json.JSONDecodeError as err:
+        raise DataError(f"odometry {path} is not valid JSON: {err}") from err
+    table = raw.get("odometry") if isinstance(raw, Mapping) else None
+    if not isinstance(table, Mapping):
+        raise DataError(f'odometry {path}: expected a top-level "odometry" mapping of frames')
+    poses: dict[int, np.ndarray] = {}
+    for key, entry in table.items():
+        frame = _frame_index(key, path)
+        try:
+            pos, ori = entry["position"], entry["orientation"]
+            t = [float(pos["x"]), float(pos["y"]), float(pos.get("z", 0.0))]
+            q = [float(ori["x"]), float(ori["y"]), float(ori["z"]), float(ori["w"])]
+            poses[frame] = pose_from_translation_quaternion(t, q)
+        except (KeyError, TypeError, ValueError) as err:
+            raise DataError(
+                f"odometry {path}, frame {key}: expected position {{x, y, z}} and orientation "
+                f"{{x, y, z, w}} ({err})"
+            ) from err
+    return poses
+
+
+def read_rosbag_odometry(
+    path: Path,
+    frame_times_s: Mapping[int, float],
+    topic: str = DEFAULT_ODOMETRY_TOPIC,
+    max_offset_s: float = 0.1,
+) -> dict[int, np.ndarray]:
+    """Poses keyed by frame index from nav_msgs/Odometry messages of a ROS1 bag.
+
+    Each frame takes the message whose header stamp (the bag time when the stamp is zero) is
+    nearest to its timestamp; frames with no message within ``max_offset_s`` get no pose.
+    """
+    from rosbags.highlevel import AnyReader
+
+    wanted = topic.strip("/")
+    times: list[float] = []
+    poses: list[np.ndarray] = []
+    try:
+        with AnyReader([Path(path)]) as reader:
+            conns = [c for c in reader.connections if c.topic.strip("/") == wanted]
+            if not conns:
+                topics = ", ".join(sorted({c.topic for c in reader.connections}))
+                raise DataError(f"rosbag {path} has no topic {topic!r} (topics: {topics})")
+            for conn, bag_time_ns, raw in reader.messages(connections=conns):
+                msg: Any = reader.deserialize(raw, conn.msgtype)
+                stamp = msg.header.stamp
+                stamp_s = stamp.sec + 1e-9 * stamp.nanosec
+                times.append(stamp_s if stamp_s > 0 else 1e-9 * bag_time_ns)
+                p, o = msg.pose.pose.position, msg.pose.pose.orientation
+                poses.append(
+                    pose_from_translation_quaternion([p.x, p.y, p.z], [o.x, o.y, o.z, o.w])
+                )
+    except DataError:
+        raise
+    except Exception as err:  # rosbags raises ReaderError and others for a damaged bag
+        raise DataError(f"cannot read rosbag {path}: {err}") from err
+    if not times:
+        return {}
+    order = np.argsort(times)
+    t = np.asarray(times)[order]
+    stack = np.stack(poses)[order]
+    result: dict[int, np.ndarray] = {}
+    for frame, when in frame_times_s.items():
+        i = int(np.searchsorted(t, when))
+        candidates = [j for j in (i - 1, i) if 0 <= j < len(t)]
+        best = min(candidates, key=lambda j: abs(t[j] - when))
+        if abs(t[best] - when) <= max_offset_s:
+            result[frame] = stack[best]
+    return result
+
+
+def interpolate_poses(
+    known_times_s: np.ndarray, known_world_T_base: np.ndarray, query_times_s: np.ndarray
+) -> np.ndarray:
+    """SE(2) poses ``(Q, 4, 4)`` at ``query_times_s`` from poses ``(K, 4, 4)`` at known times.
+
+    x, y and z are interpolated linearly and yaw along the shorter arc; outside the known range
+    the nearest known pose is held. Roll and pitch are dropped (JRDB odometry is planar).
+    """
+    if len(known_times_s) == 0:
+        raise ValueError("interpolate_poses needs at least one known pose")
+    order = np.argsort(known_times_s)
+    t = np.asarray(known_times_s, dtype=float)[order]
+    poses = np.asarray(known_world_T_base, dtype=float)[order]
+    q = np.clip(np.asarray(query_times_s, dtype=float), t[0], t[-1])
+    hi = np.clip(np.searchsorted(t, q, side="right"), 1, len(t) - 1) if len(t) > 1 else None
+    if hi is None:
+        return np.broadcast_to(poses[0], (len(q), 4, 4)).copy()
+    lo = hi - 1
+    span = t[hi] - t[lo]
+    frac = np.where(span > 0, (q - t[lo]) / np.where(span > 0, span, 1.0), 0.0)
+    xyz = poses[lo, :3, 3] + frac[:, None] * (poses[hi, :3, 3] - poses[lo, :3, 3])
+    yaw_lo, yaw_hi = yaw_from_pose(poses[lo]), yaw_from_pose(poses[hi])
+    yaw = yaw_lo + frac * angle_difference(yaw_hi, yaw_lo)
+    return pose_from_xy_yaw(xyz[:, 0], xyz[:, 1], yaw, xyz[:, 2])
+
+
+def _frame_index(key: object, path: Path) -> int:
+    stem = str(key).rsplit(".", 1)[0]
+    try:
+        return int(stem)
+    except ValueError:
+        raise DataError(f"{path}: frame key {key!r} is not of the form NNNNNN.pcd") from None

@@ -96,6 +96,10 @@ def _window_bounds(t: np.ndarray, half_s: float) -> tuple[np.ndarray, np.ndarray
 def _piece_samples(t: np.ndarray, track: int, xy: np.ndarray, cfg: MotionConfig) -> np.ndarray:
     if cfg.smoothing_window_s > 0:
         lo, hi = _window_bounds(t, cfg.smoothing_window_s / 2)
+        # Shrink the window symmetrically near the ends, so a straight walk stays unbiased.
+        idx = np.arange(len(t))
+        half = np.minimum(idx - lo, hi - idx)
+        lo, hi = idx - half, idx + half
         csum = np.vstack([np.zeros((1, 2)), np.cumsum(xy, axis=0)])
         smooth = (csum[hi + 1] - csum[lo]) / (hi - lo + 1)[:, None]
     else:

@@ -1,0 +1,250 @@
+"""Turn a dataset folder into a cache of scan records (``egonemo preprocess``).
+
+Sequences are found in a JRDB-format folder (split roots with ``timestamps/<seq>``; real or
+synthetic) or a SiT root (``<Place>/<Place>_<n>/velo``). Each sequence becomes one shard,
+processed in its own task (``workers`` processes), written atomically, and entered in the
+manifest with its split, the config hash and the stamps of its source files. A rerun skips a
+sequence whose entry matches the config hash and whose files (and the folders that list them)
+are unchanged, and redoes the rest. A sequence that cannot be read is recorded with its error;
+the others still process.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from egonemo.config import config_hash, config_to_dict
+from egonemo.data.cache import (
+    ManifestEntry,
+    file_stamps,
+    read_manifest,
+    write_manifest,
+    write_shard,
+)
+from egonemo.data.jrdb import JrdbSequence, sequence_names, split_roots
+from egonemo.data.motion import MotionConfig
+from egonemo.data.odometry import DEFAULT_ODOMETRY_TOPIC
+from egonemo.data.records import RecordConfig, build_scan_records
+from egonemo.data.sequence import Sequence
+from egonemo.data.sit import DEFAULT_FRAME_INTERVAL_S, SitSequence, find_scene, sit_scene_names
+from egonemo.data.splits import dataset_splits, jrdb_split, sit_split
+from egonemo.errors import DataError
+from egonemo.jrdb_format import (
+    LIDARS,
+    calibration_path,
+    frames_pc_path,
+    labels_3d_path,
+    odometry_path,
+    rosbag_path,
+)
+
+
+@dataclass(frozen=True)
+class SourceConfig:
+    """Where and how sequences are read."""
+
+    format: str = "auto"
+    """``jrdb`` (JRDB layout, real or synthetic), ``sit``, or ``auto`` (whichever is found)."""
+    odometry_topic: str = DEFAULT_ODOMETRY_TOPIC
+    """nav_msgs/Odometry topic read from rosbags when there is no odometry JSON."""
+    sit_frame_interval_s: float = DEFAULT_FRAME_INTERVAL_S
+    """Seconds between SiT frames (unresolved: 0.2 s in a public converter; check your data)."""
+    sequences: tuple[str, ...] = ()
+    """Only these sequence names (empty: all found)."""
+
+    def __post_init__(self) -> None:
+        if self.format not in ("auto", "jrdb", "sit"):
+            raise ValueError(f"format must be auto, jrdb or sit, not {self.format!r}")
+
+
+@dataclass(frozen=True)
+class PreprocessConfig:
+    """Settings of ``egonemo preprocess``."""
+
+    source: SourceConfig = field(default_factory=SourceConfig)
+    """Reading the dataset."""
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    """Tracks to motion samples."""
+    records: RecordConfig = field(default_factory=RecordConfig)
+    """Scan records: crop, maps, scan spacing."""
+
+    def output_hash(self) -> str:
+        """Hash of what shapes the cached records (the sequence filter does not)."""
+        return config_hash(
+            dataclasses.replace(self, source=dataclasses.replace(self.source, sequences=()))
+        )
+
+
+@dataclass(frozen=True)
+class SequenceTask:
+    """One sequence to process."""
+
+    key: str
+    """Manifest key and shard stem: ``<split root>/<seq>`` or ``sit/<scene>``."""
+    dataset: str
+    root: Path
+    """The JRDB split root, or the SiT scene folder."""
+    name: str
+    split: str
+
+    def expected_files(self) -> list[Path]:
+        """Files and folders whose appearance or change must trigger a rebuild."""
+        if self.dataset == "sit":
+            s = self.root
+            return [s / "velo" / "concat" / "data", s / "label_3d", s / "ego_trajectory"]
+        r, n = self.root, self.name
+        return [
+            frames_pc_path(r, n),
+            labels_3d_path(r, n),
+            odometry_path(r, n),
+            rosbag_path(r, n),
+            calibration_path(r),
+            *(r / "pointclouds" / lidar / n for lidar in LIDARS),
+        ]
+
+    def open(self, cfg: PreprocessConfig) -> Sequence:
+        if self.dataset == "sit":
+            return SitSequence(self.root, cfg.source.sit_frame_interval_s, cfg.motion)
+        return JrdbSequence(
+            self.root, self.name, odometry_topic=cfg.source.odometry_topic, motion=cfg.motion
+        )
+
+
+@dataclass
+class PreprocessSummary:
+    """What a run did."""
+
+    processed: list[str] = field(default_factory=list)
+    skipped: list[str] = field(default_factory=list)
+    """Current already (config and source files unchanged)."""
+    failed: dict[str, str] = field(default_factory=dict)
+    num_records: int = 0
+    num_samples: int = 0
+    warnings: list[str] = field(default_factory=list)
+    elapsed_s: float = 0.0
+
+
+def find_sequences(data_dir: Path, cfg: SourceConfig) -> list[SequenceTask]:
+    """Every sequence of a dataset folder, with its split."""
+    data_dir = Path(data_dir)
+    tasks: list[SequenceTask] = []
+    if cfg.format in ("auto", "jrdb"):
+        from_dataset = dataset_splits(data_dir) or dataset_splits(data_dir.parent)
+        for root in split_roots(data_dir):
+            for name in sequence_names(root):
+                split = jrdb_split(name, root, from_dataset)
+                tasks.append(SequenceTask(f"{root.name}/{name}", "jrdb", root, name, split))
+    if cfg.format == "sit" or (cfg.format == "auto" and not tasks):
+        for name in sit_scene_names(data_dir):
+            scene = find_scene(data_dir, name)
+            tasks.append(SequenceTask(f"sit/{name}", "sit", scene, name, sit_split(name)))
+    if cfg.sequences:
+        tasks = [t for t in tasks if t.name in cfg.sequences]
+    return tasks
+
+
+def is_current(entry: ManifestEntry | None, task: SequenceTask, out: Path, h: str) -> bool:
+    """Whether a manifest entry still describes the sequence's source files and config."""
+    if entry is None or entry.config_hash != h or entry.error is not None:
+        return False
+    if entry.shard is not None and not (out / entry.shard).is_file():
+        return False
+    expected = [str(p) for p in task.expected_files()]
+    if any(p not in entry.sources for p in expected):
+        return False
+    return file_stamps([Path(p) for p in entry.sources]) == entry.sources
+
+
+def process_sequence(task: SequenceTask, cfg: PreprocessConfig, out: Path) -> ManifestEntry:
+    """Read one sequence, cut its records and write its shard; errors go into the entry."""
+    h = cfg.output_hash()
+    try:
+        seq = task.open(cfg)
+        result = build_scan_records(seq, cfg.records)
+        sources = file_stamps([*task.expected_files(), *seq.source_files()])
+        shard = None
+        if result.records:
+            shard = f"shards/{task.key}.npz"
+            write_shard(out / shard, seq.name, result.records)
+    except (DataError, OSError, ValueError) as err:
+        return ManifestEntry(
+            task.dataset, task.split, None, h, file_stamps(task.expected_files()), error=str(err)
+        )
+    return ManifestEntry(
+        dataset=task.dataset,
+        split=task.split,
+        shard=shard,
+        config_hash=h,
+        sources=sources,
+        num_records=len(result.records),
+        num_samples=sum(len(r.sample_xy) for r in result.records),
+        num_dropped_points=result.num_dropped_points,
+        num_single_frame_tracks=result.num_single_frame_tracks,
+        warnings=tuple(result.warnings),
+    )
+
+
+def preprocess(
+    data_dir: Path, out: Path, cfg: PreprocessConfig, workers: int = 1, progress: bool = True
+) -> PreprocessSummary:
+    """Bring the cache at ``out`` up to date with the dataset at ``data_dir``."""
+    from tqdm import tqdm
+
+    start = time.perf_counter()
+    out = Path(out)
+    tasks = find_sequences(Path(data_dir), cfg.source)
+    if not tasks:
+        raise DataError(
+            f"no sequences under {data_dir}: expected JRDB split roots (train_dataset_with_"
+            f"activity/, test_dataset_without_labels/, ...) or SiT <Place>/<Place>_<n>/velo"
+        )
+    h = cfg.output_hash()
+    entries = read_manifest(out)
+    summary = PreprocessSummary()
+    todo = []
+    for task in tasks:
+        if is_current(entries.get(task.key), task, out, h):
+            summary.skipped.append(task.key)
+        else:
+            todo.append(task)
+    if not cfg.source.sequences:  # forget sequences that are gone from the dataset
+        for key in set(entries) - {t.key for t in tasks}:
+            stale = entries.pop(key)
+            if stale.shard:
+                (out / stale.shard).unlink(missing_ok=True)
+    config = config_to_dict(cfg)
+    bar = tqdm(total=len(todo), desc="preprocess", unit="seq", disable=not progress)
+
+    def finish(task: SequenceTask, entry: ManifestEntry) -> None:
+        old = entries.get(task.key)
+        if old is not None and old.shard and old.shard != entry.shard:
+            (out / old.shard).unlink(missing_ok=True)
+        entries[task.key] = entry
+        write_manifest(out, h, config, entries)
+        if entry.error is not None:
+            summary.failed[task.key] = entry.error
+        else:
+            summary.processed.append(task.key)
+        bar.update(1)
+
+    if workers <= 1 or len(todo) <= 1:
+        for task in todo:
+            finish(task, process_sequence(task, cfg, out))
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(process_sequence, t, cfg, out): t for t in todo}
+            for future in as_completed(futures):
+                finish(futures[future], future.result())
+    bar.close()
+    write_manifest(out, h, config, entries)
+    for task in tasks:
+        entry = entries[task.key]
+        summary.num_records += entry.num_records
+        summary.num_samples += entry.num_samples
+        summary.warnings += [f"{task.key}: {w}" for w in entry.warnings]
+    summary.elapsed_s = time.perf_counter() - start
+    return summary

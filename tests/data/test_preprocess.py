@@ -15,44 +15,8 @@ from egonemo.data.cache import Shard, read_manifest
 from egonemo.data.jrdb import load_sequence
 from egonemo.data.preprocess import PreprocessConfig, preprocess
 from egonemo.data.records import RecordConfig, build_scan_records
-from egonemo.geometry import invert, pose_from_xy_yaw, transform_points
 
-from .jrdb_fixture import JrdbFixture
-
-DT = 1 / 15
-
-
-def _floor_and_wall(rng: np.random.Generator) -> np.ndarray:
-    floor = np.column_stack([rng.uniform(-12, 12, (600, 2)), np.full(600, -0.74), np.ones(600)])
-    wall = np.column_stack(
-        [np.full(200, 8.0), rng.uniform(-6, 6, 200), rng.uniform(-0.7, 1.5, 200), np.ones(200)]
-    )
-    return np.vstack([floor, wall])
-
-
-def _dataset(tmp_path: Path, name: str = "seq-a", split: str = "train_dataset") -> JrdbFixture:
-    rng = np.random.default_rng(0)
-    frames = 61
-    poses = {f: pose_from_xy_yaw(0.5 * f * DT, 0.0, math.pi / 2) for f in range(frames)}
-    boxes = {}
-    for f in range(frames):
-        walker = np.array([3.0 + 1.0 * f * DT, 2.0, 0.0])  # world, walks +x at 1 m/s
-        items = []
-        for track, xyz in ((1, walker), (2, np.array([-30.0, 0.0, 0.0]))):  # 2: far away
-            b = transform_points(invert(poses[f]), xyz[None])[0]
-            items.append((track, (b[0], b[1], -0.2, 0.5, 0.5, 1.1, 0.0)))
-        boxes[f] = items
-    fx = JrdbFixture(
-        name=name,
-        split=split,
-        frame_ids=[0, 20, 40, 60],
-        world_T_base=poses,
-        dt_s=DT,
-        boxes=boxes,
-        points_base={f: _floor_and_wall(rng) for f in (0, 20, 40, 60)},
-    )
-    fx.write(tmp_path)
-    return fx
+from .jrdb_fixture import small_dataset as _dataset
 
 
 def test_scan_records_crop_samples_and_maps(tmp_path: Path) -> None:

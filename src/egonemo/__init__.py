@@ -8,7 +8,10 @@ from __future__ import annotations
 from importlib.metadata import PackageNotFoundError, version
 
 from egonemo.config import ConfigError, load_config
+from egonemo.data.cliff import load_cliff_map
 from egonemo.data.jrdb import load_sequence
+from egonemo.data.sit import load_sit_sequence
+from egonemo.data.trajectories import load_trajectory_csv
 from egonemo.errors import DataError, EgonemoError
 from egonemo.mixture import SWGMM, Modes
 
@@ -24,6 +27,9 @@ __all__ = [
     "EgonemoError",
     "Modes",
     "__version__",
+    "load_cliff_map",
     "load_config",
     "load_sequence",
+    "load_sit_sequence",
+    "load_trajectory_csv",
 ]

@@ -76,3 +76,10 @@ def test_smoothing_does_not_bias_a_straight_walk_but_damps_jitter() -> None:
     smooth = motion_samples_from_tracks(t, np.zeros(150, int), xy, MotionConfig())
     assert np.mean(smooth.samples["speed_mps"]) == pytest.approx(1.3, abs=0.03)
     assert np.std(smooth.samples["speed_mps"]) < 0.5 * np.std(raw.samples["speed_mps"])
+
+
+def test_no_tracks_gives_no_samples() -> None:
+    result = motion_samples_from_tracks(
+        np.zeros(0), np.zeros(0, int), np.zeros((0, 2)), MotionConfig()
+    )
+    assert len(result.samples) == 0 and result.num_single_frame_tracks == 0

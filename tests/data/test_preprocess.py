@@ -120,3 +120,11 @@ def test_cli_smoke(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert "scan_every: 20" in text and "scan records: 4" in text
     manifest = json.loads((tmp_path / "cache" / "manifest.json").read_text())
     assert manifest["config"]["records"]["scan_every"] == 20
+
+
+def test_missing_labels_file_warns_with_its_name(tmp_path: Path) -> None:
+    fx = _dataset(tmp_path / "data")
+    (tmp_path / "data" / fx.split / "labels" / "labels_3d" / f"{fx.name}.json").unlink()
+    summary = preprocess(tmp_path / "data", tmp_path / "cache", PreprocessConfig(), progress=False)
+    assert summary.num_records == 4 and summary.num_samples == 0
+    assert any(f"labels_3d/{fx.name}.json missing" in w for w in summary.warnings)

@@ -336,6 +336,7 @@ class JrdbSequence(Sequence):
 
     def _load_boxes(self) -> Boxes:
         if not self.labels_file.is_file():
+            self.warnings.append(f"labels {self.labels_file} missing (expected for JRDB test)")
             return Boxes.empty()
         raw = read_labels_3d(self.labels_file)
         if len(raw.frame_id) == 0:

@@ -66,6 +66,8 @@ def motion_samples_from_tracks(
     t_s = np.asarray(t_s, dtype=float)
     track_id = np.asarray(track_id, dtype=np.int64)
     xy = np.asarray(xy_world, dtype=float)
+    if len(t_s) == 0:
+        return MotionResult(np.zeros(0, MOTION_SAMPLE_DTYPE), 0)
     order = np.lexsort((t_s, track_id))
     t_s, track_id, xy = t_s[order], track_id[order], xy[order]
     # A new piece starts at every new track and at every gap.

@@ -171,8 +171,9 @@ def process_sequence(task: SequenceTask, cfg: PreprocessConfig, out: Path) -> Ma
             shard = f"shards/{task.key}.npz"
             write_shard(out / shard, seq.name, result.records)
     except (DataError, OSError, ValueError) as err:
+        message = str(err) if isinstance(err, DataError) else f"{type(err).__name__}: {err}"
         return ManifestEntry(
-            task.dataset, task.split, None, h, file_stamps(task.expected_files()), error=str(err)
+            task.dataset, task.split, None, h, file_stamps(task.expected_files()), error=message
         )
     return ManifestEntry(
         dataset=task.dataset,

@@ -93,11 +93,14 @@ class SequenceRecords:
 
 def build_scan_records(seq: Sequence, cfg: RecordConfig) -> SequenceRecords:
     """Cut the scan records of a sequence; unreadable scans are skipped with a warning."""
-    warnings = list(seq.warnings)
     boxes = seq.boxes()
     samples = seq.motion_samples()
+    warnings = list(seq.warnings)  # after reading the labels, which may add some
     if len(boxes.t_s) == 0:
-        warnings.append(f"{seq.name}: no pedestrian labels; records have no motion samples")
+        warnings.append(
+            f"{seq.name}: no pedestrian boxes; records carry no motion samples and a zero "
+            "frequency map"
+        )
     scans: list[tuple[int, np.ndarray]] = []
     dropped = 0
     for i in np.flatnonzero(seq.frame_ids % cfg.scan_every == 0).tolist():

@@ -143,3 +143,14 @@ def test_unknown_sequence_and_bad_json_named(tmp_path: Path) -> None:
     labels.write_text('{"labels": {"000001.pcd": [{"label_id": "pedestrian:3", "box": {}}]}}')
     with pytest.raises(DataError, match=r"000001\.pcd.*pedestrian:3"):
         load_sequence(tmp_path, fx.name).boxes()
+
+
+def test_malformed_odometry_entry_names_file_and_frame(tmp_path: Path) -> None:
+    fx = _moving_robot_fixture()
+    root = fx.write(tmp_path)
+    odo_path = root / "odometry" / f"{fx.name}.json"
+    odo = json.loads(odo_path.read_text())
+    del odo["odometry"]["000007.pcd"]["orientation"]["w"]
+    odo_path.write_text(json.dumps(odo))
+    with pytest.raises(DataError, match=rf"{fx.name}\.json, frame 000007\.pcd"):
+        load_sequence(tmp_path, fx.name)

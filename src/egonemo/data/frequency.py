@@ -63,7 +63,7 @@ def footprint_histogram(boxes: Boxes, cell_m: float = FREQUENCY_CELL_M) -> World
         inside = (np.abs(along) <= half_l) & (np.abs(across) <= half_w)
         inside[:, len(offsets) // 2] = True  # the centre cell always counts
         hit = cells[inside]
-        np.add.at(counts, hit[:, 1] * shape[1] + hit[:, 0], 1.0)
+        counts += np.bincount(hit[:, 1] * shape[1] + hit[:, 0], minlength=len(counts))
     return WorldHistogram(counts.reshape(shape).astype(np.float32), lo, cell_m)
 
 

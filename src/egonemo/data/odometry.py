@@ -38,20 +38,28 @@ def read_hst_odometry(path: Path) -> dict[int, np.ndarray]:
     table = raw.get("odometry") if isinstance(raw, Mapping) else None
     if not isinstance(table, Mapping):
         raise DataError(f'odometry {path}: expected a top-level "odometry" mapping of frames')
-    poses: dict[int, np.ndarray] = {}
+    frames: list[int] = []
+    translations: list[list[float]] = []
+    quaternions: list[list[float]] = []
     for key, entry in table.items():
-        frame = _frame_index(key, path)
+        frames.append(_frame_index(key, path))
         try:
             pos, ori = entry["position"], entry["orientation"]
-            t = [float(pos["x"]), float(pos["y"]), float(pos.get("z", 0.0))]
-            q = [float(ori["x"]), float(ori["y"]), float(ori["z"]), float(ori["w"])]
-            poses[frame] = pose_from_translation_quaternion(t, q)
+            translations.append([float(pos["x"]), float(pos["y"]), float(pos.get("z", 0.0))])
+            quaternions.append([float(ori[k]) for k in ("x", "y", "z", "w")])
         except (KeyError, TypeError, ValueError) as err:
             raise DataError(
                 f"odometry {path}, frame {key}: expected position {{x, y, z}} and orientation "
-                f"{{x, y, z, w}} ({err})"
+                f"{{x, y, z, w}} ({err!r})"
             ) from err
-    return poses
+    if not frames:
+        return {}
+    quat = np.asarray(quaternions)
+    bad = np.flatnonzero(np.linalg.norm(quat, axis=1) < 1e-9)
+    if len(bad):
+        raise DataError(f"odometry {path}, frame {frames[bad[0]]}: zero-norm orientation")
+    poses = pose_from_translation_quaternion(np.asarray(translations), quat)
+    return dict(zip(frames, poses, strict=True))
 
 
 def read_rosbag_odometry(

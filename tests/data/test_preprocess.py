@@ -17,6 +17,7 @@ from egonemo.data.preprocess import PreprocessConfig, preprocess
 from egonemo.data.records import RecordConfig, build_scan_records
 
 from .jrdb_fixture import small_dataset as _dataset
+from .jrdb_fixture import write_pcd
 
 
 def test_scan_records_crop_samples_and_maps(tmp_path: Path) -> None:
@@ -80,8 +81,14 @@ def test_bad_sequence_is_reported_and_the_rest_processes(tmp_path: Path) -> None
     # A corrupt cloud in the good sequence: that record is skipped with a named warning.
     pcd = root / "pointclouds" / "upper_velodyne" / "seq-a" / "000020.pcd"
     pcd.write_bytes(pcd.read_bytes()[:-30])
+    nan_cloud = np.array([[3.0, 1.0, 0.0, 1.0], [np.nan, 0.0, 0.0, 1.0]] * 2, np.float32)
+    nan_cloud[2, 3] = np.nan  # a NaN intensity drops its point too
+    write_pcd(root / "pointclouds" / "lower_velodyne" / "seq-a" / "000040.pcd", nan_cloud)
     summary = preprocess(tmp_path / "data", tmp_path / "cache", PreprocessConfig(), progress=False)
     assert summary.processed == ["train_dataset/seq-a"]
+    entry = read_manifest(tmp_path / "cache")["train_dataset/seq-a"]
+    assert entry.num_dropped_points == 3
+    assert any("frame 40: dropped 3 non-finite points" in w for w in summary.warnings)
     assert "seq-bad.json" in summary.failed["train_dataset/seq-bad"]
     assert summary.num_records == 3
     assert any("frame 20" in w and "000020.pcd" in w for w in summary.warnings)

@@ -133,3 +133,8 @@ def test_occupancy_removes_ground_and_ceiling() -> None:
     image = occupancy_image(points, g)
     assert image.sum() == 1
     assert image[55, 60]  # x = 2.05 -> ix 60, y = 1.05 -> iy 55
+
+
+def test_ground_estimate_without_evidence_raises() -> None:
+    with pytest.raises(ValueError, match="floor"):
+        estimate_ground_z([np.array([[1.0, 0.0, 0.5]])], np.zeros(0))

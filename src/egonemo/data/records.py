@@ -119,7 +119,11 @@ def build_scan_records(seq: Sequence, cfg: RecordConfig) -> SequenceRecords:
         warnings.append(f"{seq.name}: no readable scan at a multiple of {cfg.scan_every}")
         return SequenceRecords([], len(samples), dropped, seq.num_single_frame_tracks, warnings)
 
-    ground = estimate_ground_z([p for _, p in scans], boxes.bottom_z_base, cfg.ground_search_m)
+    try:
+        ground = estimate_ground_z([p for _, p in scans], boxes.bottom_z_base, cfg.ground_search_m)
+    except ValueError as err:
+        ground = float(np.percentile(np.concatenate([p[:, 2] for _, p in scans]), 1))
+        warnings.append(f"{seq.name}: {err}; using the 1st percentile of heights, {ground:.2f} m")
     hist = footprint_histogram(boxes)
     scores = hist._replace(values=normalise_frequency(hist.values, cfg.frequency_std_over_occupied))
     sample_xy_world = np.column_stack([samples["x"], samples["y"]])

@@ -56,3 +56,18 @@ def test_smoke_demo_fit_beats_the_reference(capsys: pytest.CaptureFixture[str]) 
     }
     # Held-out NLL of the fit is within 0.05 nats of the true mixture's.
     assert nll["fitted SWGMM"] < nll["true mixture"] + 0.05
+
+
+def test_cli_start_up_does_not_import_torch() -> None:
+    code = "import sys, egonemo.cli; egonemo.cli.build_parser(); print('torch' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_public_api_resolves_lazily() -> None:
+    import egonemo
+
+    for name in egonemo.__all__:
+        assert getattr(egonemo, name) is not None, name
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        egonemo.nope  # noqa: B018

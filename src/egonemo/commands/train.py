@@ -8,15 +8,18 @@ from egonemo.commands._common import add_config_arguments, print_config
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    from egonemo.model.presets import PRESET_NAMES
-
     parser = sub.add_parser(
         "train",
         help="train a model (a preset of the paper) with Lightning",
         description="Train EgoNeMo. --data is a raw dataset (JRDB layout, e.g. from "
         "`egonemo simulate`; preprocessed into OUT/cache first) or a preprocess cache.",
     )
-    parser.add_argument("--preset", default="motion-gs-freq-pni", choices=PRESET_NAMES)
+    parser.add_argument(
+        "--preset",
+        default="motion-gs-freq-pni",
+        help="motion, motion-freq, motion-gs-freq, motion-gs-freq-pu or motion-gs-freq-pni "
+        "(the paper's 'Ours', the default)",
+    )
     parser.add_argument("--input", default="points", choices=("points", "occupancy"))
     parser.add_argument("--data", dest="run_data", metavar="DIR", help="dataset or cache folder")
     parser.add_argument("--out", dest="run_out", metavar="RUN_DIR", help="run folder")
@@ -46,6 +49,7 @@ _FLAGS = {
 
 
 def run(args: argparse.Namespace) -> int:
+    from egonemo.errors import EgonemoError
     from egonemo.train.run import resolve_train_config, train
 
     flag_overrides = [
@@ -53,9 +57,12 @@ def run(args: argparse.Namespace) -> int:
         for dest, key in _FLAGS.items()
         if getattr(args, dest) is not None
     ]
-    cfg = resolve_train_config(
-        args.preset, args.input, args.config, [*flag_overrides, *args.overrides]
-    )
+    try:
+        cfg = resolve_train_config(
+            args.preset, args.input, args.config, [*flag_overrides, *args.overrides]
+        )
+    except ValueError as err:  # an unknown preset, named with the choices
+        raise EgonemoError(str(err)) from err
     print_config(cfg, args)
     result = train(cfg, resume=args.resume)
     best = "none" if result.best_val_nll is None else f"{result.best_val_nll:.3f}"

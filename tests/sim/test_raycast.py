@@ -1,0 +1,196 @@
+"""The 2.5D ray caster against hand-computed values and a brute-force 3D intersection."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from egonemo.geometry import pose_from_xy_yaw, transform_points
+from egonemo.jrdb_format import JRDB_CALIBRATION
+from egonemo.sim.lidar import LidarConfig, Primitives, scan
+from egonemo.sim.raycast import HIT_FLOOR, NO_HIT, cast_rays, cast_rays_numpy
+
+EXACT = LidarConfig(range_noise_std_m=0.0, dropout_prob=0.0, intensity_noise_std=0.0)
+BASE_HEIGHT = 0.74
+
+
+def _static(boxes: list[list[float]], cylinders: list[list[float]]) -> Primitives:
+    b = np.asarray(boxes, dtype=float).reshape(-1, 7)
+    c = np.asarray(cylinders, dtype=float).reshape(-1, 5)
+    return Primitives(
+        b,
+        c,
+        np.full(len(b), -1, dtype=np.int64),
+        np.full(len(c), -1, dtype=np.int64),
+        np.full(len(b), 0.4),
+        np.full(len(c), 0.4),
+    )
+
+
+def test_wall_five_metres_ahead_is_at_x_5_in_the_base_frame() -> None:
+    # A 0.2 m thick, 3 m high wall whose near face is the plane x = 5 (robot at the origin).
+    prims = _static([[5.1, 0.0, 0.1, 10.0, 0.0, 0.0, 3.0]], [])
+    scene_T_base = pose_from_xy_yaw(0.0, 0.0, 0.0, BASE_HEIGHT)
+    scans = scan(EXACT, scene_T_base, prims, math.inf, np.random.default_rng(0))
+    for name, result in scans.items():
+        base_T_lidar = JRDB_CALIBRATION[name].base_T_lidar()
+        pts_base = transform_points(base_T_lidar, result.points_lidar[:, :3].astype(float))
+        ahead = (np.abs(pts_base[:, 1]) < 0.5) & (pts_base[:, 0] > 1.0)
+        # wall returns (not floor ones) are those above the floor, z_base > -BASE_HEIGHT + 1e-3
+        wall = ahead & (pts_base[:, 2] > -BASE_HEIGHT + 1e-3)
+        assert wall.sum() >= 16 * 5, name
+        np.testing.assert_allclose(pts_base[wall, 0], 5.0, atol=1e-5)
+
+
+@pytest.mark.parametrize("name", ["upper_velodyne", "lower_velodyne"])
+def test_floor_ring_of_each_beam_has_the_right_radius(name: str) -> None:
+    scene_T_base = pose_from_xy_yaw(0.0, 0.0, 0.3, BASE_HEIGHT)
+    result = scan(EXACT, scene_T_base, Primitives.empty(), math.inf, np.random.default_rng(0))
+    pts = result[name].points_lidar.astype(float)
+    # the sensor's height over the floor: base height minus the subtracted z translation
+    sensor_height = BASE_HEIGHT - JRDB_CALIBRATION[name].translation_m[2]
+    elevation = np.arcsin(pts[:, 2] / np.linalg.norm(pts[:, :3], axis=1))
+    radius = np.hypot(pts[:, 0], pts[:, 1])
+    for elev_deg in range(-15, 0, 2):
+        beam = np.abs(elevation - math.radians(elev_deg)) < 1e-4
+        assert beam.sum() == 1800
+        np.testing.assert_allclose(
+            radius[beam], sensor_height / math.tan(math.radians(-elev_deg)), rtol=1e-6
+        )
+    assert np.all(pts[:, 2] < 0)  # upward beams see nothing outdoors
+    np.testing.assert_allclose(pts[:, 2], -sensor_height, atol=1e-5)
+
+
+# --------------------------------------------------------------------------- brute force
+
+
+def _brute_force(
+    origin: np.ndarray,
+    direction: np.ndarray,
+    boxes: np.ndarray,
+    cylinders: np.ndarray,
+    floor_z: float,
+    max_range: float,
+) -> tuple[float, int]:
+    """First hit of one 3D ray by textbook intersections (3D slabs, quadratic + caps)."""
+    best, code = max_range, NO_HIT
+    if direction[2] < 0:
+        t = (floor_z - origin[2]) / direction[2]
+        if t < best:
+            best, code = t, HIT_FLOOR
+    for i, (cx, cy, hx, hy, yaw, z0, z1) in enumerate(boxes):
+        c, s = math.cos(yaw), math.sin(yaw)
+        rot = np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]])
+        o = rot @ (origin - np.array([cx, cy, 0.5 * (z0 + z1)]))
+        d = rot @ direction
+        half = np.array([hx, hy, 0.5 * (z1 - z0)])
+        t_near, t_far = 0.0, math.inf
+        for k in range(3):
+            if abs(d[k]) < 1e-15:
+                if abs(o[k]) > half[k]:
+                    t_near, t_far = 1.0, 0.0
+                continue
+            ta, tb = sorted(((-half[k] - o[k]) / d[k], (half[k] - o[k]) / d[k]))
+            t_near, t_far = max(t_near, ta), min(t_far, tb)
+        if t_near <= t_far and t_near < best:
+            best, code = t_near, i
+    for j, (cx, cy, r, z0, z1) in enumerate(cylinders):
+        candidates = []
+        p = origin[:2] - np.array([cx, cy])
+        a = direction[0] ** 2 + direction[1] ** 2
+        b = 2 * p @ direction[:2]
+        cc = p @ p - r * r
+        disc = b * b - 4 * a * cc
+        if disc >= 0 and a > 0:
+            for t in ((-b - math.sqrt(disc)) / (2 * a), (-b + math.sqrt(disc)) / (2 * a)):
+                if t >= 0 and z0 <= origin[2] + t * direction[2] <= z1:
+                    candidates.append(t)
+        for zc in (z0, z1):  # caps
+            if abs(direction[2]) > 0:
+                t = (zc - origin[2]) / direction[2]
+                q = origin + t * direction
+                if t >= 0 and (q[0] - cx) ** 2 + (q[1] - cy) ** 2 <= r * r:
+                    candidates.append(t)
+        if candidates and min(candidates) < best:
+            best, code = min(candidates), len(boxes) + j
+    return (best if code != NO_HIT else math.inf), code
+
+
+def _random_scene(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    nb, nc = 25, 20
+    z0 = rng.choice([0.0, 0.3, 0.7, 2.0], size=nb)
+    boxes = np.column_stack(
+        [
+            rng.uniform(-12, 12, nb),
+            rng.uniform(-12, 12, nb),
+            rng.uniform(0.1, 2.0, nb),
+            rng.uniform(0.1, 2.0, nb),
+            rng.uniform(0, 2 * math.pi, nb),
+            z0,
+            z0 + rng.uniform(0.05, 2.5, nb),
+        ]
+    )
+    cz0 = rng.choice([0.0, 0.5, 1.4], size=nc)
+    cylinders = np.column_stack(
+        [
+            rng.uniform(-12, 12, nc),
+            rng.uniform(-12, 12, nc),
+            rng.uniform(0.05, 0.8, nc),
+            cz0,
+            cz0 + rng.uniform(0.1, 1.5, nc),
+        ]
+    )
+    # keep the origin outside every footprint (a sensor does not sit inside a wall)
+    far_box = np.hypot(boxes[:, 0], boxes[:, 1]) > 3.0
+    far_cyl = np.hypot(cylinders[:, 0], cylinders[:, 1]) > 1.5
+    return boxes[far_box], cylinders[far_cyl]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_caster_matches_brute_force_3d_intersection(seed: int) -> None:
+    boxes, cylinders = _random_scene(seed)
+    origin = np.array([0.2, -0.1, 1.0])
+    azimuths = np.linspace(0, 2 * math.pi, 120, endpoint=False) + 0.013
+    elevations = np.radians(np.arange(-15, 16, 2.0))
+    rng_numba, hit_numba = cast_rays(origin, azimuths, elevations, boxes, cylinders, 0.0)
+    rng_numpy, hit_numpy = cast_rays_numpy(origin, azimuths, elevations, boxes, cylinders, 0.0)
+    expected_range = np.empty_like(rng_numba)
+    expected_hit = np.empty_like(hit_numba)
+    for e, el in enumerate(elevations):
+        for a, az in enumerate(azimuths):
+            d = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+            expected_range[e, a], expected_hit[e, a] = _brute_force(
+                origin, d, boxes, cylinders, 0.0, 100.0
+            )
+    # the scene is random: make sure it exercises prims, floor and misses
+    assert {NO_HIT, HIT_FLOOR} <= set(np.unique(hit_numba))
+    assert np.sum(hit_numba >= 0) > 200
+    np.testing.assert_array_equal(hit_numba, expected_hit)
+    np.testing.assert_allclose(rng_numba, expected_range, rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(hit_numpy, hit_numba)
+    np.testing.assert_allclose(rng_numpy, rng_numba, rtol=1e-12, atol=1e-12)
+
+
+def test_table_top_is_hit_from_above_and_the_legs_below_it() -> None:
+    # a 1 m x 1 m table top 0.72–0.76 m high, 2 m ahead; the sensor 1.0 m above the floor
+    boxes = np.array([[2.5, 0.0, 0.5, 0.5, 0.0, 0.72, 0.76]])
+    elev = math.atan2(0.76 - 1.0, 2.5)  # aims at the top's centre
+    range_m, hit = cast_rays([0, 0, 1.0], [0.0], [elev, 0.0], boxes, np.zeros((0, 5)))
+    assert hit[0, 0] == 0
+    np.testing.assert_allclose(range_m[0, 0], math.hypot(2.5, 0.24), rtol=1e-12)
+    assert hit[1, 0] == NO_HIT  # horizontal ray passes above the table top
+
+
+def test_numpy_fallback_matches_numba_on_a_full_resolution_scene() -> None:
+    boxes, cylinders = _random_scene(7)
+    origin = np.array([0.0, 0.0, 1.075])
+    cfg = LidarConfig()
+    a = cast_rays(origin, cfg.azimuths_rad, cfg.elevations_rad, boxes, cylinders, ceiling_z=3.0)
+    b = cast_rays_numpy(
+        origin, cfg.azimuths_rad, cfg.elevations_rad, boxes, cylinders, ceiling_z=3.0
+    )
+    np.testing.assert_array_equal(a[1], b[1])
+    np.testing.assert_allclose(a[0], b[0], rtol=1e-12, atol=1e-12)

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from egonemo.errors import EgonemoError
 
 #: Subcommand modules under ``egonemo.commands``, in the order ``--help`` lists them.
-COMMANDS = ("info", "demo")
+COMMANDS = ("info", "demo", "simulate", "plot")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,401 @@
+"""A synthetic dataset end to end: locations, sequences, splits, and the run of one sequence.
+
+Seeds: every location ``l`` draws its layout and style from ``SeedSequence(seed,
+spawn_key=(0, l))``, every sequence ``k`` there its crowd, robot and LiDAR noise from
+``SeedSequence(seed, spawn_key=(1, l, k))``. Sequences are independent of each other and of
+the order they run in, so ``workers=N`` writes the same bytes as ``workers=1``.
+"""
+
+from __future__ import annotations
+
+import datetime
+import math
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from egonemo.config import ConfigError
+from egonemo.geometry import invert, pose_from_xy_yaw, transform_points, wrap_angle, wrap_to_pi
+from egonemo.jrdb_format import LIDARS, TEST_ROOTS, TRAIN_ROOTS, frame_name
+from egonemo.sim.crowd import SIT, Crowd, CrowdConfig, draw_style
+from egonemo.sim.layouts import FAMILIES, Layout, make_layout
+from egonemo.sim.lidar import LidarConfig, Primitives, body_primitives, scan
+from egonemo.sim.navigation import build_grid
+from egonemo.sim.robot import RobotConfig, plan_robot
+from egonemo.sim.writer import (
+    PCD_FORMATS,
+    TRACK_DTYPE,
+    GroundTruth,
+    write_calibration,
+    write_frames_pc,
+    write_ground_truth,
+    write_labels,
+    write_odometry,
+    write_pointcloud,
+    write_splits,
+)
+
+TRAIN_ROOT = TRAIN_ROOTS[0]
+TEST_ROOT = TEST_ROOTS[0]
+
+
+@dataclass(frozen=True)
+class SplitConfig:
+    """How locations and sequences are divided into train and test."""
+
+    test_unknown_fraction: float = 0.17
+    """Share of locations kept out of training entirely (at least one when there are 2+)."""
+    test_known_fraction: float = 0.5
+    """Share of training locations whose last sequence is held out as a known-location test."""
+
+    def __post_init__(self) -> None:
+        for name in ("test_unknown_fraction", "test_known_fraction"):
+            if not 0.0 <= getattr(self, name) < 1.0:
+                raise ConfigError(f"splits.{name}: expected a fraction in [0, 1)")
+
+
+@dataclass(frozen=True)
+class SimulateConfig:
+    """Settings of ``egonemo simulate``."""
+
+    out: str = "data/synthetic"
+    """Folder the dataset is written to."""
+    locations: int = 12
+    """Number of distinct places (layouts)."""
+    sequences_per_location: int = 2
+    """Recordings per place (new crowd, robot and noise each time)."""
+    duration_s: float = 60.0
+    """Length of every sequence."""
+    seed: int = 0
+    """Master seed; the same seed writes byte-identical files."""
+    workers: int = 1
+    """Sequences simulated in parallel processes."""
+    frame_rate_hz: float = 15.0
+    """Label and odometry rate (JRDB: 15 Hz)."""
+    lidar_every: int = 20
+    """A point cloud every this many frames (what training uses)."""
+    pcd_format: str = "binary_compressed"
+    """PCD encoding: ascii, binary or binary_compressed (JRDB's)."""
+    families: tuple[str, ...] = tuple(FAMILIES)
+    """Layout families, assigned to locations in turn."""
+    splits: SplitConfig = field(default_factory=SplitConfig)
+    """Train / test division."""
+    crowd: CrowdConfig = field(default_factory=CrowdConfig)
+    """Pedestrians."""
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    """The robot carrying the sensors."""
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+    """The two VLP-16 LiDARs."""
+
+    def __post_init__(self) -> None:
+        if self.locations < 1:
+            raise ConfigError("locations: expected at least 1")
+        if self.sequences_per_location < 1:
+            raise ConfigError("sequences_per_location: expected at least 1")
+        if not self.duration_s > 0:
+            raise ConfigError("duration_s: expected a positive duration")
+        if self.workers < 1:
+            raise ConfigError("workers: expected at least 1")
+        if self.lidar_every < 1:
+            raise ConfigError("lidar_every: expected at least 1")
+        if self.pcd_format not in PCD_FORMATS:
+            raise ConfigError(f"pcd_format: expected one of {', '.join(PCD_FORMATS)}")
+        if not self.families:
+            raise ConfigError("families: expected at least one layout family")
+        for fam in self.families:
+            if fam not in FAMILIES:
+                raise ConfigError(f"families: '{fam}' is unknown; known: {', '.join(FAMILIES)}")
+        if self.frame_rate_hz <= 0:
+            raise ConfigError("frame_rate_hz: expected a positive rate")
+
+    @property
+    def n_frames(self) -> int:
+        return max(1, round(self.duration_s * self.frame_rate_hz))
+
+
+class SequenceSpec(NamedTuple):
+    """One sequence to simulate."""
+
+    name: str
+    location: str
+    location_index: int
+    index: int
+    family: str
+    split_root: str
+
+
+# --------------------------------------------------------------------------- plan
+
+
+def location_name(family: str, index: int) -> str:
+    date = datetime.date(2026, 1, 1) + datetime.timedelta(days=3 * index)
+    return f"{family}-{index:02d}-{date.isoformat()}"
+
+
+def plan_dataset(cfg: SimulateConfig) -> tuple[list[SequenceSpec], dict[str, Any]]:
+    """Every sequence with its split, and the content of ``splits.yaml``."""
+    n = cfg.locations
+    families = [cfg.families[i % len(cfg.families)] for i in range(n)]
+    names = [location_name(f, i) for i, f in enumerate(families)]
+    n_unknown = round(cfg.splits.test_unknown_fraction * n)
+    if n >= 2 and cfg.splits.test_unknown_fraction > 0:
+        n_unknown = max(1, n_unknown)
+    unknown: set[int] = set()
+    # hold out the last locations whose family still has a training location
+    for i in reversed(range(n)):
+        if len(unknown) == n_unknown:
+            break
+        still = [j for j in range(n) if families[j] == families[i] and j not in unknown | {i}]
+        if still:
+            unknown.add(i)
+    for i in reversed(range(n)):  # families with a single location: hold out if still short
+        if len(unknown) >= min(n_unknown, n - 1):
+            break
+        unknown.add(i)
+    train_locs = [i for i in range(n) if i not in unknown]
+    rng = np.random.default_rng(np.random.SeedSequence(cfg.seed, spawn_key=(2,)))
+    known: set[int] = set()
+    if cfg.sequences_per_location >= 2 and train_locs:
+        n_known = round(cfg.splits.test_known_fraction * len(train_locs))
+        if cfg.splits.test_known_fraction > 0:
+            n_known = max(1, n_known)
+        known = {int(i) for i in rng.permutation(train_locs)[:n_known]}
+    specs, train, test_known, test_unknown = [], [], [], []
+    for i in range(n):
+        for k in range(cfg.sequences_per_location):
+            seq = f"{names[i]}_{k}"
+            if i in unknown:
+                split, root = test_unknown, TEST_ROOT
+            elif i in known and k == cfg.sequences_per_location - 1:
+                split, root = test_known, TEST_ROOT
+            else:
+                split, root = train, TRAIN_ROOT
+            split.append(seq)
+            specs.append(SequenceSpec(seq, names[i], i, k, families[i], root))
+    splits = {
+        "train": train,
+        "test_known": test_known,
+        "test_unknown": test_unknown,
+        "locations": {names[i]: families[i] for i in range(n)},
+        "split_roots": {"train": TRAIN_ROOT, "test_known": TEST_ROOT, "test_unknown": TEST_ROOT},
+    }
+    return specs, splits
+
+
+def location_layout(cfg: SimulateConfig, spec: SequenceSpec) -> tuple[Layout, np.random.Generator]:
+    """The layout of a location and the generator that continues to draw its style."""
+    rng = np.random.default_rng(np.random.SeedSequence(cfg.seed, spawn_key=(0, spec.location_index)))
+    return make_layout(spec.family, rng), rng
+
+
+# --------------------------------------------------------------------------- one sequence
+
+
+class SequenceStats(NamedTuple):
+    sequence: str
+    frames: int
+    clouds: int
+    people: int
+    """Distinct track ids."""
+
+
+def simulate_sequence(cfg: SimulateConfig, spec: SequenceSpec) -> SequenceStats:
+    """Simulate one sequence and write all of its files under ``cfg.out``."""
+    out = Path(cfg.out)
+    split_root = out / spec.split_root
+    layout, loc_rng = location_layout(cfg, spec)
+    style = draw_style(layout, cfg.crowd, loc_rng)
+    seq_seed = np.random.SeedSequence(cfg.seed, spawn_key=(1, spec.location_index, spec.index))
+    crowd_ss, robot_ss, lidar_ss, misc_ss = seq_seed.spawn(4)
+    misc = np.random.default_rng(misc_ss)
+    base_height = float(misc.uniform(*cfg.robot.base_height_range_m))
+    start_epoch = 1.7e9 + float(misc.integers(0, 30_000_000))
+
+    grid = build_grid(layout, cfg.crowd.body_radius_m, cfg.crowd.grid_resolution_m)
+    dt = 1.0 / cfg.frame_rate_hz
+    n_frames = cfg.n_frames
+    robot = plan_robot(grid, cfg.robot, n_frames, dt, np.random.default_rng(robot_ss))
+    robot_vel = np.gradient(robot[:, :2], dt, axis=0) if n_frames > 1 else np.zeros((1, 2))
+    crowd = Crowd(layout, grid, cfg.crowd, style, np.random.default_rng(crowd_ss))
+    for _ in range(round(cfg.crowd.warmup_s / dt)):
+        crowd.step(dt, robot[0, :2], np.zeros(2))
+
+    lidar_rng = np.random.default_rng(lidar_ss)
+    static = layout.primitives()
+    cloud_frames = np.arange(0, n_frames, cfg.lidar_every)
+    world_T_base = pose_from_xy_yaw(robot[:, 0], robot[:, 1], robot[:, 2])
+    records: list[tuple[Any, ...]] = []
+    counts: dict[int, dict[int, int]] = {}  # frame -> track id -> points
+    for t in range(n_frames):
+        if t > 0:
+            crowd.step(dt, robot[t, :2], robot_vel[t])
+        now = crowd.frame()
+        for j in range(now.track_id.size):
+            records.append(
+                (t, t * dt, now.track_id[j], *now.xy[j], *now.velocity[j], now.facing_rad[j],
+                 now.height_m[j], now.mode[j])
+            )
+        if t % cfg.lidar_every == 0:
+            speed = np.linalg.norm(now.velocity, axis=1)
+            people = body_primitives(
+                now.xy, now.facing_rad, speed, now.gait_phase_rad, now.height_m, now.mode == SIT
+            )
+            prims = Primitives.concat(static, people)
+            scene_T_base = pose_from_xy_yaw(*robot[t], base_height)
+            scans = scan(cfg.lidar, scene_T_base, prims, layout.ceiling_z, lidar_rng)
+            hits = np.zeros(now.track_id.size, dtype=np.int64)
+            for lidar in LIDARS:
+                write_pointcloud(
+                    split_root, lidar, spec.name, t, scans[lidar].points_lidar, cfg.pcd_format
+                )
+                owner = scans[lidar].owner
+                hits += np.bincount(owner[owner >= 0], minlength=now.track_id.size)
+            counts[t] = dict(zip(now.track_id.tolist(), hits.tolist(), strict=True))
+    tracks = np.array(records, dtype=TRACK_DTYPE)
+
+    labels = _labels(tracks, world_T_base, base_height, counts, n_frames)
+    write_labels(split_root, spec.name, labels)
+    write_frames_pc(split_root, spec.name, cloud_frames, start_epoch + cloud_frames * dt)
+    write_odometry(split_root, spec.name, world_T_base)
+    write_calibration(split_root)
+    write_ground_truth(
+        out,
+        GroundTruth(
+            sequence=spec.name,
+            location=spec.location,
+            family=layout.family,
+            variant=layout.variant,
+            boxes=layout.boxes,
+            box_kinds=np.array(layout.box_kinds, dtype=str),
+            cylinders=layout.cylinders,
+            cylinder_kinds=np.array(layout.cylinder_kinds, dtype=str),
+            ceiling_z=layout.ceiling_z,
+            region_xy=np.asarray(layout.region.exterior.coords),
+            entrances=np.array(
+                [(*e.centre_xy, e.inward_rad, e.width_m) for e in layout.entrances]
+            ).reshape(-1, 4),
+            grid_origin_xy=np.asarray(grid.origin_xy),
+            grid_resolution_m=grid.resolution_m,
+            walkable=grid.free,
+            tracks=tracks,
+            robot_xy_yaw=robot,
+            base_height_m=base_height,
+            frame_dt_s=dt,
+            lidar_frames=cloud_frames,
+            split_root=spec.split_root,
+        ),
+    )
+    return SequenceStats(spec.name, n_frames, cloud_frames.size, len(np.unique(tracks["track_id"])))
+
+
+PERSON_LENGTH_M = 0.5
+"""Box depth of a standing person along the heading (``l``)."""
+PERSON_WIDTH_M = 0.65
+"""Box width of a person across the heading (``w``)."""
+SEATED_HEIGHT_RATIO = 1.32 / 1.75
+
+
+def _labels(
+    tracks: np.ndarray,
+    world_T_base: np.ndarray,
+    base_height: float,
+    counts: dict[int, dict[int, int]],
+    n_frames: int,
+) -> dict[str, list[dict[str, Any]]]:
+    """JRDB ``labels_3d`` entries for every frame (boxes in that frame's base frame)."""
+    points = _interpolated_counts(tracks, counts)
+    labels: dict[str, list[dict[str, Any]]] = {frame_name(t): [] for t in range(n_frames)}
+    order = np.argsort(tracks["frame"], kind="stable")
+    tracks, points = tracks[order], points[order]
+    bounds = np.searchsorted(tracks["frame"], np.arange(n_frames + 1))
+    for t in range(n_frames):
+        rows = tracks[bounds[t] : bounds[t + 1]]
+        if rows.size == 0:
+            continue
+        base_T_world = invert(world_T_base[t])
+        seated = rows["mode"] == SIT
+        h = np.where(seated, SEATED_HEIGHT_RATIO * rows["height_m"], rows["height_m"])
+        xyz_world = np.column_stack([rows["x"], rows["y"], 0.5 * h - base_height])
+        xyz = transform_points(base_T_world, xyz_world)
+        yaw_robot = math.atan2(world_T_base[t, 1, 0], world_T_base[t, 0, 0])
+        rot_z = wrap_angle(rows["facing_rad"] - yaw_robot)
+        dist = np.hypot(xyz[:, 0], xyz[:, 1])
+        obs = wrap_to_pi(rot_z - np.arctan2(xyz[:, 1], xyz[:, 0]))
+        length = np.where(seated, 0.8, PERSON_LENGTH_M)
+        name = frame_name(t)
+        has_cloud = t in counts
+        frame_points = points[bounds[t] : bounds[t + 1]]
+        for j in range(rows.size):
+            labels[name].append(
+                {
+                    "label_id": f"pedestrian:{int(rows['track_id'][j])}",
+                    "box": {
+                        "cx": round(float(xyz[j, 0]), 5),
+                        "cy": round(float(xyz[j, 1]), 5),
+                        "cz": round(float(xyz[j, 2]), 5),
+                        "h": round(float(h[j]), 5),
+                        "l": float(length[j]),
+                        "w": PERSON_WIDTH_M,
+                        "rot_z": round(float(rot_z[j]), 6),
+                    },
+                    "attributes": {
+                        "num_points": int(frame_points[j]),
+                        "distance": round(float(dist[j]), 5),
+                        "interpolated": not has_cloud,
+                    },
+                    "observation_angle": round(float(obs[j]), 6),
+                    "file_id": name,
+                }
+            )
+    return labels
+
+
+def _interpolated_counts(tracks: np.ndarray, counts: dict[int, dict[int, int]]) -> np.ndarray:
+    """(M,) points on each track row: the cast's count at cloud frames, else interpolated.
+
+    Between two clouds the count is interpolated linearly in time over the track's own cloud
+    frames (held constant beyond its first and last one; 0 if the track saw no cloud).
+    """
+    out = np.zeros(tracks.size, dtype=np.int64)
+    ids = tracks["track_id"]
+    for track in np.unique(ids):
+        rows = np.flatnonzero(ids == track)
+        frames = tracks["frame"][rows]
+        known = [(f, counts[f][int(track)]) for f in frames.tolist() if f in counts]
+        if not known:
+            continue
+        kf, kc = np.array(known, dtype=float).T
+        out[rows] = np.rint(np.interp(frames, kf, kc)).astype(np.int64)
+    return out
+
+
+# --------------------------------------------------------------------------- dataset
+
+
+def simulate_dataset(
+    cfg: SimulateConfig, progress: Callable[[SequenceStats], None] | None = None
+) -> list[SequenceStats]:
+    """Simulate every sequence of ``cfg`` (in parallel with ``cfg.workers``) and write splits."""
+    specs, splits = plan_dataset(cfg)
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    results: dict[str, SequenceStats] = {}
+    if cfg.workers == 1:
+        for spec in specs:
+            results[spec.name] = simulate_sequence(cfg, spec)
+            if progress is not None:
+                progress(results[spec.name])
+    else:
+        with ProcessPoolExecutor(max_workers=cfg.workers) as pool:
+            futures = [pool.submit(simulate_sequence, cfg, spec) for spec in specs]
+            for future in as_completed(futures):
+                stats = future.result()
+                results[stats.sequence] = stats
+                if progress is not None:
+                    progress(stats)
+    write_splits(out, splits)
+    return [results[s.name] for s in specs]

@@ -13,8 +13,12 @@ def _register_scene(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     parser.add_argument("dataset", help="folder written by egonemo simulate")
     parser.add_argument("sequence", help="sequence name (see splits.yaml)")
-    parser.add_argument("--frame", type=int, default=0,
-                        help="frame to show; the nearest frame with a point cloud is used")
+    parser.add_argument(
+        "--frame",
+        type=int,
+        default=0,
+        help="frame to show; the nearest frame with a point cloud is used",
+    )
     parser.add_argument("--out", default="scene.png", help="image file to write")
     parser.set_defaults(run=_run_scene)
 

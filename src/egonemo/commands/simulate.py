@@ -26,7 +26,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser.add_argument("--out", help="output folder")
     parser.add_argument("--locations", type=int, help="number of places")
     parser.add_argument(
-        "--sequences-per-location", dest="sequences_per_location", type=int,
+        "--sequences-per-location",
+        dest="sequences_per_location",
+        type=int,
         help="recordings per place",
     )
     parser.add_argument("--duration-s", dest="duration_s", type=float, help="seconds per sequence")
@@ -36,7 +38,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--lidar-every", dest="lidar_every", type=int, help="a point cloud every N frames"
     )
     parser.add_argument(
-        "--pcd-format", dest="pcd_format", choices=["ascii", "binary", "binary_compressed"],
+        "--pcd-format",
+        dest="pcd_format",
+        choices=["ascii", "binary", "binary_compressed"],
         help="PCD encoding",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -69,6 +73,8 @@ def run(args: argparse.Namespace) -> int:
         f"unknown-location test) with {people} people to {cfg.out} "
         f"in {time.perf_counter() - start:.1f} s"
     )
-    print(f"splits: {cfg.out}/splits.yaml; look at one: egonemo plot scene {cfg.out} "
-          f"{specs[0].name} --frame 0 --out scene.png")
+    print(
+        f"splits: {cfg.out}/splits.yaml; look at one: egonemo plot scene {cfg.out} "
+        f"{specs[0].name} --frame 0 --out scene.png"
+    )
     return 0

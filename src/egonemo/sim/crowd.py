@@ -175,7 +175,8 @@ class Crowd:
         self.n_entrances = len(entrances)
         self.directions = np.stack([f.direction for f in self.fields])  # (G, H, W, 2)
         self.distances = np.stack([f.distance_m for f in self.fields])  # (G, H, W)
-        wall_grad = np.stack(np.gradient(grid.clearance_m)[::-1], axis=-1)  # (H, W, 2) x, y
+        grad_y, grad_x = np.gradient(grid.clearance_m)
+        wall_grad = np.stack([grad_x, grad_y], axis=-1)  # (H, W, 2)
         norm = np.linalg.norm(wall_grad, axis=-1, keepdims=True)
         self.wall_dir = np.where(norm > 1e-9, wall_grad / np.maximum(norm, 1e-9), 0.0)
         self.spot_taken = np.zeros(len(self.visit_spots), dtype=bool)
@@ -183,8 +184,9 @@ class Crowd:
         free_area = float(grid.free.sum()) * grid.resolution_m**2
         lo, hi = np.log(cfg.density_range_per_m2)
         density = float(np.exp(rng.uniform(lo, hi)))
-        self.target_walkers = int(np.clip(round(density * free_area), cfg.min_walkers,
-                                          cfg.max_walkers))
+        self.target_walkers = int(
+            np.clip(round(density * free_area), cfg.min_walkers, cfg.max_walkers)
+        )
         capacity = 4 * cfg.max_walkers + 200
         self.active = np.zeros(capacity, dtype=bool)
         self.pos = np.zeros((capacity, 2))
@@ -278,6 +280,20 @@ class Crowd:
                 self.spot[i] = s
                 self.goal[i] = self.n_entrances + s
 
+    def add_walker(self, xy: FloatArray, exit_index: int, speed_mps: float) -> int:
+        """Place a walker at ``xy`` heading for entrance ``exit_index``; returns its track id."""
+        i = self._new_slot()
+        if i is None:
+            raise ConfigError("crowd: no room for another walker (raise crowd.max_walkers)")
+        self.pos[i] = xy
+        self.mode[i] = WALK
+        self.v0[i] = speed_mps
+        self.exit[i] = self.goal[i] = exit_index
+        direction = self._desired(np.array([i]))[0]
+        self.vel[i] = speed_mps * direction
+        self.facing[i] = math.atan2(direction[1], direction[0]) % (2 * math.pi)
+        return int(self.track_id[i])
+
     def sample_distance(self, goal: int, xy: FloatArray) -> float:
         r, c = self.grid.cell_of(np.asarray(xy, dtype=float).reshape(1, 2))
         return float(self.distances[goal, r[0], c[0]])
@@ -355,7 +371,11 @@ class Crowd:
         self.time_s += dt_s
 
     def _move(
-        self, movers: IntArray, everyone: IntArray, dt_s: float, robot_xy: FloatArray,
+        self,
+        movers: IntArray,
+        everyone: IntArray,
+        dt_s: float,
+        robot_xy: FloatArray,
         robot_vel: FloatArray,
     ) -> None:
         cfg = self.cfg
@@ -375,7 +395,9 @@ class Crowd:
         n = diff / dist_safe[..., None]
         cos_phi = -np.einsum("msk,mk->ms", n, e)  # > 0: the source is ahead
         weight = cfg.anisotropy + (1 - cfg.anisotropy) * 0.5 * (1 + cos_phi)
-        mag = cfg.person_strength_mps2 * np.exp((cfg.body_radius_m + src_r - dist) / cfg.person_range_m)
+        mag = cfg.person_strength_mps2 * np.exp(
+            (cfg.body_radius_m + src_r - dist) / cfg.person_range_m
+        )
         mag = np.where(near, mag, 0.0)
         force += np.einsum("ms,msk->mk", mag * weight, n)
         closing = np.einsum("msk,msk->ms", src_v[None] - v[:, None], n) > 0

@@ -16,11 +16,13 @@ drawn from the generator, so two layouts of one family differ in size and shape.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 import shapely
 from shapely import affinity
 from shapely.geometry import Point, Polygon
@@ -112,16 +114,17 @@ class Layout:
             box_owner=np.full(len(self.box_kinds), -1, dtype=np.int64),
             cylinder_owner=np.full(len(self.cylinder_kinds), -1, dtype=np.int64),
             box_reflectivity=np.array([REFLECTIVITY[k] for k in self.box_kinds]).reshape(-1),
-            cylinder_reflectivity=np.array(
-                [REFLECTIVITY[k] for k in self.cylinder_kinds]
-            ).reshape(-1),
+            cylinder_reflectivity=np.array([REFLECTIVITY[k] for k in self.cylinder_kinds]).reshape(
+                -1
+            ),
         )
 
     def blocking(self) -> tuple[FloatArray, FloatArray]:
         """Boxes and cylinders that walkers cannot pass (``BLOCKING_*`` heights)."""
 
-        def mask(z0: FloatArray, z1: FloatArray) -> FloatArray:
-            return (z0 < BLOCKING_BELOW_M) & (z1 > BLOCKING_ABOVE_M)
+        def mask(z0: FloatArray, z1: FloatArray) -> npt.NDArray[np.bool_]:
+            out: npt.NDArray[np.bool_] = (z0 < BLOCKING_BELOW_M) & (z1 > BLOCKING_ABOVE_M)
+            return out
 
         return (
             self.boxes[mask(self.boxes[:, 5], self.boxes[:, 6])],
@@ -143,7 +146,14 @@ class _Builder:
     attractors: list[Attractor] = field(default_factory=list)
 
     def box(
-        self, cx: float, cy: float, lx: float, ly: float, yaw: float, z0: float, z1: float,
+        self,
+        cx: float,
+        cy: float,
+        lx: float,
+        ly: float,
+        yaw: float,
+        z0: float,
+        z1: float,
         kind: str,
     ) -> None:
         self.boxes.append((cx, cy, 0.5 * lx, 0.5 * ly, yaw % (2 * math.pi), z0, z1))
@@ -154,7 +164,13 @@ class _Builder:
         self.cylinder_kinds.append(kind)
 
     def segment(
-        self, p0: FloatArray, p1: FloatArray, thickness: float, z0: float, z1: float, kind: str,
+        self,
+        p0: FloatArray,
+        p1: FloatArray,
+        thickness: float,
+        z0: float,
+        z1: float,
+        kind: str,
         offset: float = 0.0,
     ) -> None:
         """A box along the segment p0→p1, shifted ``offset`` to the segment's right."""
@@ -178,7 +194,7 @@ class _Builder:
     ) -> None:
         """Walls just outside the region's boundary, leaving the openings free."""
         ring = np.asarray(orient(region, 1.0).exterior.coords)
-        for p0, p1 in zip(ring[:-1], ring[1:], strict=True):
+        for p0, p1 in itertools.pairwise(ring):
             if skip_edges is not None and skip_edges(p0, p1):
                 continue
             d = p1 - p0
@@ -194,16 +210,22 @@ class _Builder:
             start = -0.5 * thickness
             for g0, g1 in sorted(gaps):
                 if g0 > start:
-                    self.segment(p0 + start * u, p0 + g0 * u, thickness, 0.0, height, kind,
-                                 0.5 * thickness)
+                    self.segment(
+                        p0 + start * u, p0 + g0 * u, thickness, 0.0, height, kind, 0.5 * thickness
+                    )
                 start = max(start, g1)
             end = length + 0.5 * thickness
             if end > start:
-                self.segment(p0 + start * u, p0 + end * u, thickness, 0.0, height, kind,
-                             0.5 * thickness)
+                self.segment(
+                    p0 + start * u, p0 + end * u, thickness, 0.0, height, kind, 0.5 * thickness
+                )
 
     def layout(
-        self, family: str, variant: str, region: Polygon, entrances: list[Entrance],
+        self,
+        family: str,
+        variant: str,
+        region: Polygon,
+        entrances: list[Entrance],
         ceiling_z: float,
     ) -> Layout:
         return Layout(
@@ -263,8 +285,10 @@ def corridor(rng: np.random.Generator) -> Layout:
             Entrance((-length / 2, 0.0), 0.0, width),
             Entrance((length / 2, 0.0), math.pi, width),
         ]
-        long_edges = [((-length / 2, -width / 2), (length / 2, -width / 2), math.pi / 2),
-                      ((-length / 2, width / 2), (length / 2, width / 2), -math.pi / 2)]
+        long_edges = [
+            ((-length / 2, -width / 2), (length / 2, -width / 2), math.pi / 2),
+            ((-length / 2, width / 2), (length / 2, width / 2), -math.pi / 2),
+        ]
     else:
         variant = "L"
         a1, a2 = rng.uniform(12.0, 25.0), rng.uniform(10.0, 22.0)
@@ -366,7 +390,7 @@ def lobby(rng: np.random.Generator) -> Layout:
     """A hall with rows of pillars, a reception desk, seating and several entrances."""
     b = _Builder()
     lx, ly = rng.uniform(16.0, 30.0), rng.uniform(12.0, 24.0)
-    height = rng.uniform(4.0, 7.0)
+    height = rng.uniform(3.2, 4.0)
     region = _rect(-lx / 2, -ly / 2, lx / 2, ly / 2)
     sides = [
         ((-lx / 2, 0.0), 0.0, ly),
@@ -494,9 +518,9 @@ def plaza(rng: np.random.Generator) -> Layout:
         for _ in range(rng.integers(1, 3)):
             w = rng.uniform(3.0, 8.0)
             p = centre + rng.uniform(-0.5 * span + w, 0.5 * span - w) * along
-            q = (float(p[0]), float(p[1]))
-            if _far_from([e.centre_xy for e in entrances], q, w + 1.0):
-                entrances.append(Entrance(q, inward, w))
+            at = (float(p[0]), float(p[1]))
+            if _far_from([e.centre_xy for e in entrances], at, w + 1.0):
+                entrances.append(Entrance(at, inward, w))
     # façades on some sides, a few metres outside the square, open at the entrances
     buildings = rng.random(4) < 0.6
 
@@ -557,8 +581,16 @@ def plaza(rng: np.random.Generator) -> Layout:
             b.cylinder(q[0], q[1], 0.07, 0.0, rng.uniform(3.5, 6.0), "post")
     for _ in range(rng.integers(0, 3)):  # low kerbs edging paved areas, stepped over
         if (q := spot(3.0, 3.0)) is not None:
-            b.box(q[0], q[1], rng.uniform(4.0, 10.0), 0.15, float(rng.choice([0, math.pi / 2])),
-                  0.0, 0.14, "kerb")
+            b.box(
+                q[0],
+                q[1],
+                rng.uniform(4.0, 10.0),
+                0.15,
+                float(rng.choice([0, math.pi / 2])),
+                0.0,
+                0.14,
+                "kerb",
+            )
     return b.layout("plaza", "square", region, entrances, math.inf)
 
 
@@ -600,7 +632,10 @@ def doorway(rng: np.random.Generator) -> Layout:
         for _ in range(rng.integers(1, 4)):
             _tree(b, rng.uniform(-la + 2, -2), rng.uniform(-ly / 2 + 2, ly / 2 - 2), rng)
     return b.layout(
-        "doorway", "door" if indoor else "gate", region, entrances,
+        "doorway",
+        "door" if indoor else "gate",
+        region,
+        entrances,
         height if indoor else math.inf,
     )
 

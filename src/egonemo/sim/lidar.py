@@ -69,7 +69,8 @@ class LidarConfig:
 
     @property
     def elevations_rad(self) -> FloatArray:
-        return np.radians(np.asarray(self.elevations_deg, dtype=float))
+        out: FloatArray = np.radians(np.asarray(self.elevations_deg, dtype=float))
+        return out
 
 
 class Primitives(NamedTuple):
@@ -149,19 +150,21 @@ def body_primitives(
         offset = np.where(seated, 0.42, side * stride)[:, None] * fwd + side * 0.1 * left
         legs_xy.append(xy + offset)
     leg_top = np.where(seated, 0.5, hip)
-    legs = [
-        np.column_stack([p, np.full(n, 0.075), np.zeros(n), leg_top]) for p in legs_xy
-    ]
+    legs = [np.column_stack([p, np.full(n, 0.075), np.zeros(n), leg_top]) for p in legs_xy]
     head = np.column_stack([xy, np.full(n, 0.095), h - 0.22, h])
     torso_top = h - 0.26
-    torso = np.column_stack(
-        [xy, np.full(n, 0.11), np.full(n, 0.2), yaw_rad, hip, torso_top]
-    )
+    torso = np.column_stack([xy, np.full(n, 0.11), np.full(n, 0.2), yaw_rad, hip, torso_top])
     thigh_xy = xy[seated] + 0.2 * fwd[seated]
     ns = thigh_xy.shape[0]
     thighs = np.column_stack(
-        [thigh_xy, np.full(ns, 0.22), np.full(ns, 0.17), yaw_rad[seated], np.full(ns, 0.4),
-         np.full(ns, 0.58)]
+        [
+            thigh_xy,
+            np.full(ns, 0.22),
+            np.full(ns, 0.17),
+            yaw_rad[seated],
+            np.full(ns, 0.4),
+            np.full(ns, 0.58),
+        ]
     )
     boxes = np.concatenate([torso, thighs])
     cylinders = np.concatenate([*legs, head])
@@ -177,9 +180,7 @@ def body_primitives(
 
 def scene_T_lidars(scene_T_base: FloatArray) -> dict[str, FloatArray]:
     """Poses of both sensors in the scene frame, by JRDB's calibration."""
-    return {
-        name: compose(scene_T_base, JRDB_CALIBRATION[name].base_T_lidar()) for name in LIDARS
-    }
+    return {name: compose(scene_T_base, JRDB_CALIBRATION[name].base_T_lidar()) for name in LIDARS}
 
 
 def scan(
@@ -237,7 +238,8 @@ def scan(
         if np.any(h == HIT_FLOOR):
             # a floor seen at a grazing angle returns less light
             surface = np.where(h == HIT_FLOOR, surface * (0.4 + 3.0 * np.sin(-el)), surface)
-        intensity = np.clip(255.0 * surface + inten_t[a_idx, e_idx], 0.0, 255.0)
+        # the VLP-16 reports 8-bit calibrated reflectivities: whole numbers 0–255
+        intensity = np.rint(np.clip(255.0 * surface + inten_t[a_idx, e_idx], 0.0, 255.0))
         point_owner = np.where(h >= 0, owners[prim] if owners.size else -1, -1)
         out[name] = LidarScan(
             points_lidar=np.column_stack([xyz, intensity]).astype(np.float32),

@@ -74,7 +74,8 @@ class WalkGrid:
         inside = (row >= 0) & (row < self.shape[0]) & (col >= 0) & (col < self.shape[1])
         r = np.clip(row, 0, self.shape[0] - 1).astype(np.int64)
         c = np.clip(col, 0, self.shape[1] - 1).astype(np.int64)
-        return inside & self.free[r, c]
+        out: BoolArray = inside & self.free[r, c]
+        return out
 
     def cell_centres(self) -> tuple[FloatArray, FloatArray]:
         """(H, W) x and y of every cell centre."""
@@ -102,8 +103,8 @@ def build_grid(layout: Layout, body_radius_m: float, resolution_m: float = 0.2) 
     """The walkable grid of a layout for bodies of ``body_radius_m``."""
     minx, miny, maxx, maxy = layout.region.bounds
     origin = (minx - resolution_m, miny - resolution_m)
-    w = int(math.ceil((maxx - minx) / resolution_m)) + 3
-    h = int(math.ceil((maxy - miny) / resolution_m)) + 3
+    w = math.ceil((maxx - minx) / resolution_m) + 3
+    h = math.ceil((maxy - miny) / resolution_m) + 3
     xs = origin[0] + resolution_m * np.arange(w)
     ys = origin[1] + resolution_m * np.arange(h)
     gx, gy = np.meshgrid(xs, ys)

@@ -14,7 +14,7 @@ import numpy as np
 
 from egonemo.config import ConfigError
 from egonemo.geometry import FloatArray
-from egonemo.sim.navigation import WalkGrid, grid_graph, flow_field
+from egonemo.sim.navigation import WalkGrid, flow_field, grid_graph
 
 
 @dataclass(frozen=True)

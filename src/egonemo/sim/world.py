@@ -123,7 +123,7 @@ class SequenceSpec(NamedTuple):
     name: str
     location: str
     location_index: int
-    index: int
+    sequence_index: int
     family: str
     split_root: str
 
@@ -164,7 +164,10 @@ def plan_dataset(cfg: SimulateConfig) -> tuple[list[SequenceSpec], dict[str, Any
         if cfg.splits.test_known_fraction > 0:
             n_known = max(1, n_known)
         known = {int(i) for i in rng.permutation(train_locs)[:n_known]}
-    specs, train, test_known, test_unknown = [], [], [], []
+    specs: list[SequenceSpec] = []
+    train: list[str] = []
+    test_known: list[str] = []
+    test_unknown: list[str] = []
     for i in range(n):
         for k in range(cfg.sequences_per_location):
             seq = f"{names[i]}_{k}"
@@ -188,7 +191,9 @@ def plan_dataset(cfg: SimulateConfig) -> tuple[list[SequenceSpec], dict[str, Any
 
 def location_layout(cfg: SimulateConfig, spec: SequenceSpec) -> tuple[Layout, np.random.Generator]:
     """The layout of a location and the generator that continues to draw its style."""
-    rng = np.random.default_rng(np.random.SeedSequence(cfg.seed, spawn_key=(0, spec.location_index)))
+    rng = np.random.default_rng(
+        np.random.SeedSequence(cfg.seed, spawn_key=(0, spec.location_index))
+    )
     return make_layout(spec.family, rng), rng
 
 
@@ -209,7 +214,9 @@ def simulate_sequence(cfg: SimulateConfig, spec: SequenceSpec) -> SequenceStats:
     split_root = out / spec.split_root
     layout, loc_rng = location_layout(cfg, spec)
     style = draw_style(layout, cfg.crowd, loc_rng)
-    seq_seed = np.random.SeedSequence(cfg.seed, spawn_key=(1, spec.location_index, spec.index))
+    seq_seed = np.random.SeedSequence(
+        cfg.seed, spawn_key=(1, spec.location_index, spec.sequence_index)
+    )
     crowd_ss, robot_ss, lidar_ss, misc_ss = seq_seed.spawn(4)
     misc = np.random.default_rng(misc_ss)
     base_height = float(misc.uniform(*cfg.robot.base_height_range_m))
@@ -236,8 +243,16 @@ def simulate_sequence(cfg: SimulateConfig, spec: SequenceSpec) -> SequenceStats:
         now = crowd.frame()
         for j in range(now.track_id.size):
             records.append(
-                (t, t * dt, now.track_id[j], *now.xy[j], *now.velocity[j], now.facing_rad[j],
-                 now.height_m[j], now.mode[j])
+                (
+                    t,
+                    t * dt,
+                    now.track_id[j],
+                    *now.xy[j],
+                    *now.velocity[j],
+                    now.facing_rad[j],
+                    now.height_m[j],
+                    now.mode[j],
+                )
             )
         if t % cfg.lidar_every == 0:
             speed = np.linalg.norm(now.velocity, axis=1)
@@ -245,7 +260,7 @@ def simulate_sequence(cfg: SimulateConfig, spec: SequenceSpec) -> SequenceStats:
                 now.xy, now.facing_rad, speed, now.gait_phase_rad, now.height_m, now.mode == SIT
             )
             prims = Primitives.concat(static, people)
-            scene_T_base = pose_from_xy_yaw(*robot[t], base_height)
+            scene_T_base = pose_from_xy_yaw(robot[t, 0], robot[t, 1], robot[t, 2], base_height)
             scans = scan(cfg.lidar, scene_T_base, prims, layout.ceiling_z, lidar_rng)
             hits = np.zeros(now.track_id.size, dtype=np.int64)
             for lidar in LIDARS:

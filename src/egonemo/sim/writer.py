@@ -28,7 +28,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import numpy.typing as npt
 import yaml
-from pypcd4 import Encoding, PointCloud
+from pypcd4.pypcd4 import Encoding, PointCloud
 
 from egonemo.config import atomic_write_bytes, atomic_write_text
 from egonemo.errors import DataError
@@ -64,7 +64,11 @@ def pcd_bytes(points: npt.NDArray[np.float32], pcd_format: str) -> bytes:
 
 
 def write_pointcloud(
-    split_root: Path, lidar: str, sequence: str, frame: int, points: npt.NDArray[np.float32],
+    split_root: Path,
+    lidar: str,
+    sequence: str,
+    frame: int,
+    points: npt.NDArray[np.float32],
     pcd_format: str,
 ) -> None:
     atomic_write_bytes(

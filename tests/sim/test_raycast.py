@@ -146,7 +146,14 @@ def _random_scene(seed: int) -> tuple[np.ndarray, np.ndarray]:
     # keep the origin outside every footprint (a sensor does not sit inside a wall)
     far_box = np.hypot(boxes[:, 0], boxes[:, 1]) > 3.0
     far_cyl = np.hypot(cylinders[:, 0], cylinders[:, 1]) > 1.5
-    return boxes[far_box], cylinders[far_cyl]
+    # cases for the azimuth culling: a long low wall whose bounding circle holds the origin,
+    # a post straddling azimuth 0 (the 0/2π seam) and a box straddling π
+    special_boxes = [[1.0, 0.8, 10.0, 0.1, 0.1, 0.0, 0.5], [-4.0, 0.0, 0.3, 0.3, 0.7, 0.0, 1.5]]
+    special_cyls = [[3.0, -0.1, 0.3, 0.0, 1.8]]
+    return (
+        np.concatenate([boxes[far_box], special_boxes]),
+        np.concatenate([cylinders[far_cyl], special_cyls]),
+    )
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

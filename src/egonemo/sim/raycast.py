@@ -46,6 +46,10 @@ CYLINDER_COLUMNS = 5
 """Cylinder rows: cx, cy, radius, z_min, z_max."""
 
 
+AZIMUTH_BINS = 720
+"""Azimuth buckets of the culling step (0.5° each)."""
+
+
 def _kernel(
     origin: FloatArray,
     azimuth_rad: FloatArray,
@@ -58,74 +62,132 @@ def _kernel(
     out_range: FloatArray,
     out_hit: IntArray,
 ) -> None:
-    """The caster's loops; compiled by numba when available (see module docstring)."""
+    """The caster's loops; compiled by numba when available (see module docstring).
+
+    Everything that does not depend on the azimuth (each box's axes and the origin in them,
+    each cylinder's offset) is computed once. Primitives are then bucketed by the azimuths
+    their bounding circle can cover, so a ray only tests the few primitives in its direction;
+    buckets keep primitives in index order, so ties resolve exactly as without culling.
+    """
     ox, oy, oz = origin[0], origin[1], origin[2]
     n_box = boxes.shape[0]
     n_prim = n_box + cylinders.shape[0]
-    s_in = np.empty(n_prim)
-    s_out = np.empty(n_prim)
+    two_pi = 2.0 * math.pi
+    # azimuth-independent terms
+    cos_b = np.empty(n_box)
+    sin_b = np.empty(n_box)
+    loc_x = np.empty(n_box)
+    loc_y = np.empty(n_box)
     z_lo = np.empty(n_prim)
     z_hi = np.empty(n_prim)
+    centre_angle = np.empty(n_prim)
+    half_width = np.empty(n_prim)  # >= pi: covers every azimuth
+    for b in range(n_box):
+        c = math.cos(boxes[b, 4])
+        s = math.sin(boxes[b, 4])
+        px = ox - boxes[b, 0]
+        py = oy - boxes[b, 1]
+        cos_b[b] = c
+        sin_b[b] = s
+        loc_x[b] = c * px + s * py
+        loc_y[b] = -s * px + c * py
+        z_lo[b] = boxes[b, 5]
+        z_hi[b] = boxes[b, 6]
+        radius = math.sqrt(boxes[b, 2] ** 2 + boxes[b, 3] ** 2)
+        dist = math.sqrt(px * px + py * py)
+        centre_angle[b] = math.atan2(-py, -px)
+        half_width[b] = math.asin(radius / dist) + 1e-6 if dist > radius * 1.000001 else 4.0
+    for k in range(cylinders.shape[0]):
+        j = n_box + k
+        px = ox - cylinders[k, 0]
+        py = oy - cylinders[k, 1]
+        z_lo[j] = cylinders[k, 3]
+        z_hi[j] = cylinders[k, 4]
+        dist = math.sqrt(px * px + py * py)
+        radius = cylinders[k, 2]
+        centre_angle[j] = math.atan2(-py, -px)
+        half_width[j] = math.asin(radius / dist) + 1e-6 if dist > radius * 1.000001 else 4.0
+    # bucket the primitives by azimuth (CSR lists in index order)
+    bin_width = two_pi / AZIMUTH_BINS
+    first_bin = np.empty(n_prim, dtype=np.int64)
+    n_bins_of = np.empty(n_prim, dtype=np.int64)
+    counts = np.zeros(AZIMUTH_BINS + 1, dtype=np.int64)
+    for j in range(n_prim):
+        if half_width[j] >= math.pi:
+            first_bin[j] = 0
+            n_bins_of[j] = AZIMUTH_BINS
+        else:
+            lo_angle = (centre_angle[j] - half_width[j]) % two_pi
+            first_bin[j] = int(lo_angle / bin_width) % AZIMUTH_BINS
+            n_bins_of[j] = min(int(2.0 * half_width[j] / bin_width) + 2, AZIMUTH_BINS)
+        for q in range(n_bins_of[j]):
+            counts[(first_bin[j] + q) % AZIMUTH_BINS + 1] += 1
+    starts = np.cumsum(counts)
+    members = np.empty(starts[AZIMUTH_BINS], dtype=np.int64)
+    fill = starts[:AZIMUTH_BINS].copy()
+    for j in range(n_prim):
+        for q in range(n_bins_of[j]):
+            bucket = (first_bin[j] + q) % AZIMUTH_BINS
+            members[fill[bucket]] = j
+            fill[bucket] += 1
+
+    s_in = np.empty(n_prim)
+    s_out = np.empty(n_prim)
     index = np.empty(n_prim, dtype=np.int64)
     tan_e = np.tan(elevation_rad)
     cos_e = np.cos(elevation_rad)
     for a in range(azimuth_rad.shape[0]):
         dx = math.cos(azimuth_rad[a])
         dy = math.sin(azimuth_rad[a])
+        bucket = int((azimuth_rad[a] % two_pi) / bin_width) % AZIMUTH_BINS
         m = 0
-        for b in range(n_box):
-            c = math.cos(boxes[b, 4])
-            s = math.sin(boxes[b, 4])
-            px = ox - boxes[b, 0]
-            py = oy - boxes[b, 1]
-            # origin and direction in the box's own axes
-            lx = c * px + s * py
-            ly = -s * px + c * py
-            ldx = c * dx + s * dy
-            ldy = -s * dx + c * dy
-            t0 = -math.inf
-            t1 = math.inf
-            hx = boxes[b, 2]
-            hy = boxes[b, 3]
-            if ldx != 0.0:
-                ta = (-hx - lx) / ldx
-                tb = (hx - lx) / ldx
-                t0 = max(t0, min(ta, tb))
-                t1 = min(t1, max(ta, tb))
-            elif abs(lx) > hx:
-                continue
-            if ldy != 0.0:
-                ta = (-hy - ly) / ldy
-                tb = (hy - ly) / ldy
-                t0 = max(t0, min(ta, tb))
-                t1 = min(t1, max(ta, tb))
-            elif abs(ly) > hy:
-                continue
-            if t1 >= t0 and t1 > 0.0:
-                s_in[m] = max(t0, 0.0)
+        for p in range(starts[bucket], starts[bucket + 1]):
+            j = members[p]
+            if j < n_box:
+                ldx = cos_b[j] * dx + sin_b[j] * dy
+                ldy = -sin_b[j] * dx + cos_b[j] * dy
+                lx = loc_x[j]
+                ly = loc_y[j]
+                hx = boxes[j, 2]
+                hy = boxes[j, 3]
+                t0 = -math.inf
+                t1 = math.inf
+                if ldx != 0.0:
+                    ta = (-hx - lx) / ldx
+                    tb = (hx - lx) / ldx
+                    t0 = max(t0, min(ta, tb))
+                    t1 = min(t1, max(ta, tb))
+                elif abs(lx) > hx:
+                    continue
+                if ldy != 0.0:
+                    ta = (-hy - ly) / ldy
+                    tb = (hy - ly) / ldy
+                    t0 = max(t0, min(ta, tb))
+                    t1 = min(t1, max(ta, tb))
+                elif abs(ly) > hy:
+                    continue
+                if t1 >= t0 and t1 > 0.0:
+                    s_in[m] = max(t0, 0.0)
+                    s_out[m] = t1
+                    index[m] = j
+                    m += 1
+            else:
+                k = j - n_box
+                px = ox - cylinders[k, 0]
+                py = oy - cylinders[k, 1]
+                r = cylinders[k, 2]
+                half_b = dx * px + dy * py
+                disc = half_b * half_b - (px * px + py * py - r * r)
+                if disc < 0.0:
+                    continue
+                root = math.sqrt(disc)
+                t1 = -half_b + root
+                if t1 <= 0.0:
+                    continue
+                s_in[m] = max(-half_b - root, 0.0)
                 s_out[m] = t1
-                z_lo[m] = boxes[b, 5]
-                z_hi[m] = boxes[b, 6]
-                index[m] = b
+                index[m] = j
                 m += 1
-        for k in range(cylinders.shape[0]):
-            px = ox - cylinders[k, 0]
-            py = oy - cylinders[k, 1]
-            r = cylinders[k, 2]
-            half_b = dx * px + dy * py
-            disc = half_b * half_b - (px * px + py * py - r * r)
-            if disc < 0.0:
-                continue
-            root = math.sqrt(disc)
-            t1 = -half_b + root
-            if t1 <= 0.0:
-                continue
-            s_in[m] = max(-half_b - root, 0.0)
-            s_out[m] = t1
-            z_lo[m] = cylinders[k, 3]
-            z_hi[m] = cylinders[k, 4]
-            index[m] = n_box + k
-            m += 1
         for e in range(elevation_rad.shape[0]):
             t = tan_e[e]
             best_s = max_range_m * cos_e[e]
@@ -140,9 +202,10 @@ def _kernel(
                 if s_plane < best_s:
                     best_s = s_plane
                     best = HIT_CEILING
-            for j in range(m):
-                if s_in[j] >= best_s:
+            for q in range(m):
+                if s_in[q] >= best_s:
                     continue
+                j = index[q]
                 if t > 0.0:
                     lo = (z_lo[j] - oz) / t
                     hi = (z_hi[j] - oz) / t
@@ -154,10 +217,10 @@ def _kernel(
                     hi = math.inf
                 else:
                     continue
-                s_hit = max(s_in[j], lo)
-                if s_hit <= min(s_out[j], hi) and s_hit < best_s:
+                s_hit = max(s_in[q], lo)
+                if s_hit <= min(s_out[q], hi) and s_hit < best_s:
                     best_s = s_hit
-                    best = index[j]
+                    best = j
             out_hit[e, a] = best
             out_range[e, a] = best_s / cos_e[e] if best != NO_HIT else math.inf
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -35,11 +36,11 @@ def _run(
     return np.concatenate(rows)
 
 
-def _first(maker, variant: str) -> Layout:  # type: ignore[no-untyped-def]
+def _first(maker: Callable[[np.random.Generator], Layout], variant: str) -> Layout:
     for seed in range(50):
         layout = maker(np.random.default_rng(seed))
         if layout.variant == variant:
-            return layout  # type: ignore[no-any-return]
+            return layout
     raise AssertionError(variant)
 
 
@@ -167,3 +168,29 @@ def test_dwellers_stop_at_attractors() -> None:
     dwell = rows[rows[:, 4] == DWELL]
     assert len(dwell) > 0
     assert np.all(dwell[:, 2:4] == 0.0)
+
+
+def test_walking_groups_stay_together_and_share_an_exit() -> None:
+    layout = make_layout("plaza", np.random.default_rng(2))
+    cfg = CrowdConfig(
+        density_range_per_m2=(0.02, 0.02),
+        max_walkers=20,
+        warmup_s=0.0,
+        walking_group_prob=1.0,
+        groups_per_100m2_range=(0.0, 0.0),
+    )
+    grid = build_grid(layout, cfg.body_radius_m)
+    weights = np.full(len(layout.entrances), 1.0 / len(layout.entrances))
+    crowd = Crowd(layout, grid, cfg, LocationStyle(weights, 0.3, 0.0), np.random.default_rng(1))
+    spread = []
+    for _ in range(450):
+        crowd.step(DT, FAR, np.zeros(2))
+        idx = np.flatnonzero(crowd.active & (crowd.group >= 0) & (crowd.mode == WALK))
+        for g in np.unique(crowd.group[idx]):
+            members = idx[crowd.group[idx] == g]
+            if members.size >= 2:
+                assert np.unique(crowd.exit[members]).size == 1
+                centre = crowd.pos[members].mean(axis=0)
+                spread.extend(np.linalg.norm(crowd.pos[members] - centre, axis=1))
+    assert len(spread) > 500
+    assert np.median(spread) < 0.8

@@ -112,7 +112,9 @@ def _read_pcd(path: Path) -> tuple[dict[str, list[str]], np.ndarray]:
     return header, points
 
 
-def _base_from_lidar(points: np.ndarray, translation: list[float], rotation: list[float]):  # type: ignore[no-untyped-def]
+def _base_from_lidar(
+    points: np.ndarray, translation: list[float], rotation: list[float]
+) -> np.ndarray:
     """JRDB's toolkit formula: subtract the translation, then rotate about z by rotation[2]."""
     p = points[:, :3].astype(float) - np.asarray(translation)
     c, s = math.cos(rotation[2]), math.sin(rotation[2])

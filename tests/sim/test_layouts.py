@@ -59,7 +59,7 @@ def test_primitive_heights_match_their_kind(family: str) -> None:
     }
     for seed in range(4):
         layout = make_layout(family, np.random.default_rng(seed))
-        tops = {}
+        tops: dict[str, list[float]] = {}
         for kind, top in zip(layout.box_kinds, layout.boxes[:, 6], strict=True):
             tops.setdefault(kind, []).append(top)
         for kind, top in zip(layout.cylinder_kinds, layout.cylinders[:, 4], strict=True):

@@ -89,6 +89,10 @@ class CrowdConfig:
     """Per-sequence number of standing groups per 100 m² of walkable floor."""
     group_size_range: tuple[int, int] = (2, 4)
     """Members of a standing group."""
+    walking_group_prob: float = 0.2
+    """Probability that an arrival comes with one or two companions who walk beside them."""
+    group_cohesion_mps2: float = 1.5
+    """Pull of a walking group's members towards its centre, per metre beyond 0.5 m."""
     robot_radius_m: float = 0.45
     """Pedestrians keep away from the robot as from a person of this radius."""
     grid_resolution_m: float = 0.2
@@ -201,6 +205,7 @@ class Crowd:
         self.facing = np.zeros(capacity)
         self.phase = np.zeros(capacity)
         self.dwell_until = np.zeros(capacity)
+        self.group = np.full(capacity, -1, dtype=np.int64)
         self.next_id = 1
         self._place_static(free_area)
         self._place_initial_walkers()
@@ -219,7 +224,14 @@ class Crowd:
         self.phase[i] = self.rng.uniform(0, 2 * math.pi)
         self.vel[i] = 0.0
         self.spot[i] = -1
+        self.group[i] = -1
         return i
+
+    def _release(self, i: int) -> None:
+        if self.spot[i] >= 0:
+            self.spot_taken[self.spot[i]] = False
+        self.spot[i] = -1
+        self.active[i] = False
 
     def _place_static(self, free_area: float) -> None:
         cfg, rng = self.cfg, self.rng
@@ -313,6 +325,9 @@ class Crowd:
                 break
             self.pos[i] = p
             self._start_walker(i, int(self.rng.integers(self.n_entrances)))
+            if not np.isfinite(self.sample_distance(int(self.goal[i]), p)):
+                self._release(i)  # a pocket of floor with no way out
+                continue
             direction = self._desired(np.array([i]))[0]
             self.vel[i] = self.v0[i] * direction
             self.facing[i] = math.atan2(direction[1], direction[0]) % (2 * math.pi)
@@ -339,6 +354,38 @@ class Crowd:
         self._start_walker(i, e)
         self.vel[i] = self.v0[i] * inward
         self.facing[i] = ent.inward_rad % (2 * math.pi)
+        if self.rng.random() < self.cfg.walking_group_prob:
+            self._add_companions(i, p, along, inward)
+
+    def _add_companions(
+        self, leader: int, p: FloatArray, along: FloatArray, inward: FloatArray
+    ) -> None:
+        """One or two people beside (or behind) ``leader``, sharing its exit and pace."""
+        count = int(self.rng.integers(1, 3))
+        joined = False
+        for k in range(count):
+            side = 1.0 if k == 0 else -1.0
+            for q in (p + side * 0.7 * along, p - 0.7 * inward + side * 0.3 * along):
+                if self.grid.is_free(q[None])[0] and not self._occupied(q, 0.5):
+                    break
+            else:
+                continue
+            if (j := self._new_slot()) is None:
+                return
+            self.pos[j] = q
+            self.mode[j] = WALK
+            self.v0[j] = self.v0[leader]
+            self.exit[j] = self.goal[j] = self.exit[leader]
+            self.vel[j] = self.vel[leader]
+            self.facing[j] = self.facing[leader]
+            self.group[j] = self.track_id[leader]
+            joined = True
+        if joined:  # a group walks straight to its exit together
+            self.group[leader] = self.track_id[leader]
+            if self.spot[leader] >= 0:
+                self.spot_taken[self.spot[leader]] = False
+                self.spot[leader] = -1
+            self.goal[leader] = self.exit[leader]
 
     # ------------------------------------------------------------------ dynamics
 
@@ -405,6 +452,21 @@ class Crowd:
         right = np.stack([e[:, 1], -e[:, 0]], axis=1)
         force += self.style.right_hand * side[:, None] * right
 
+        # walking groups hold together: a pull towards the centre of the members walking
+        grouped = self.group[movers] >= 0
+        if grouped.any():
+            walking = everyone[self.mode[everyone] == WALK]
+            for g in np.unique(self.group[movers[grouped]]):
+                members = walking[self.group[walking] == g]
+                if members.size < 2:
+                    continue
+                centre = self.pos[members].mean(axis=0)
+                mine = grouped & (self.group[movers] == g)
+                offset = centre - p[mine]
+                dist = np.linalg.norm(offset, axis=1, keepdims=True)
+                pull = cfg.group_cohesion_mps2 * np.maximum(dist - 0.5, 0.0)
+                force[mine] += pull * offset / np.maximum(dist, 1e-6)
+
         # walls through the clearance field
         clearance = self.grid.sample(self.grid.clearance_m, p)
         wall = self.grid.sample(self.wall_dir, p)
@@ -455,7 +517,7 @@ class Crowd:
                 continue
             if self.goal[i] < self.n_entrances:
                 if d < 0.5:
-                    self.active[i] = False
+                    self._release(int(i))
             elif d < 0.35:
                 spot = self.visit_spots[self.goal[i] - self.n_entrances]
                 self.mode[i] = DWELL

@@ -127,6 +127,16 @@ def draw_scene(
             arrowprops={"arrowstyle": "->", "color": "tab:green"},
             zorder=3,
         )
+    from matplotlib.lines import Line2D
+
+    legend = [
+        Line2D([], [], color="tab:red", marker="o", mfc="none", ls="-", label="walking (track)"),
+        Line2D([], [], color="tab:orange", marker="o", mfc="none", ls="", label="standing"),
+        Line2D([], [], color="tab:purple", marker="o", mfc="none", ls="", label="seated"),
+        Line2D([], [], color="tab:blue", marker="o", ls="--", label="robot (path)"),
+        Line2D([], [], color="tab:green", marker=">", ls="", label="entrance"),
+    ]
+    ax.legend(handles=legend, loc="upper right", fontsize=7, framealpha=0.8)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m] (world)")
     ax.set_ylabel("y [m] (world)")

@@ -49,7 +49,7 @@ class SplitConfig:
 
     test_unknown_fraction: float = 0.17
     """Share of locations kept out of training entirely (at least one when there are 2+)."""
-    test_known_fraction: float = 0.5
+    test_known_fraction: float = 0.3
     """Share of training locations whose last sequence is held out as a known-location test."""
 
     def __post_init__(self) -> None:

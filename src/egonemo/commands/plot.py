@@ -44,7 +44,8 @@ def _run_scene(args: argparse.Namespace) -> int:
     if frame != args.frame:
         print(f"frame {args.frame} has no point cloud; showing frame {frame}")
     points = read_scan_scene(dataset, gt, frame)
-    fig, ax = plt.subplots(figsize=(11, 9))
+    span = gt.region_xy.max(axis=0) - gt.region_xy.min(axis=0) + 8.0
+    fig, ax = plt.subplots(figsize=(12, float(np.clip(10 * span[1] / span[0] + 2.0, 4.5, 11))))
     draw_scene(ax, gt, frame, points)
     fig.tight_layout()
     import io

@@ -136,7 +136,14 @@ def draw_scene(
         Line2D([], [], color="tab:blue", marker="o", ls="--", label="robot (path)"),
         Line2D([], [], color="tab:green", marker=">", ls="", label="entrance"),
     ]
-    ax.legend(handles=legend, loc="upper right", fontsize=7, framealpha=0.8)
+    ax.legend(
+        handles=legend,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.12),
+        ncol=5,
+        fontsize=8,
+        frameon=False,
+    )
     ax.set_aspect("equal")
     ax.set_xlabel("x [m] (world)")
     ax.set_ylabel("y [m] (world)")

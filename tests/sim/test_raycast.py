@@ -201,3 +201,34 @@ def test_numpy_fallback_matches_numba_on_a_full_resolution_scene() -> None:
     )
     np.testing.assert_array_equal(a[1], b[1])
     np.testing.assert_allclose(a[0], b[0], rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("family", ["cafe", "plaza", "junction"])
+def test_numba_and_numpy_agree_on_simulated_layouts_with_people(family: str) -> None:
+    from egonemo.sim.layouts import make_layout
+    from egonemo.sim.lidar import body_primitives
+
+    layout = make_layout(family, np.random.default_rng(0))
+    rng = np.random.default_rng(1)
+    n = 12
+    people = body_primitives(
+        rng.uniform(-4, 4, (n, 2)),
+        rng.uniform(0, 2 * math.pi, n),
+        rng.uniform(0, 1.5, n),
+        rng.uniform(0, 2 * math.pi, n),
+        rng.uniform(1.5, 1.9, n),
+        rng.random(n) < 0.3,
+    )
+    prims = Primitives.concat(layout.primitives(), people)
+    origin = np.array([0.3, 0.2, 1.07])
+    azimuths = np.radians(np.arange(0, 360, 0.7))
+    elevations = np.radians(np.arange(-15, 16, 2.0))
+    a = cast_rays(
+        origin, azimuths, elevations, prims.boxes, prims.cylinders, ceiling_z=layout.ceiling_z
+    )
+    b = cast_rays_numpy(
+        origin, azimuths, elevations, prims.boxes, prims.cylinders, ceiling_z=layout.ceiling_z
+    )
+    np.testing.assert_array_equal(a[1], b[1])
+    np.testing.assert_allclose(a[0], b[0], rtol=1e-12, atol=1e-12)
+    assert np.any(a[1] >= len(layout.box_kinds))  # people and scene are both hit

@@ -293,6 +293,10 @@ def simulate_sequence(cfg: SimulateConfig, spec: SequenceSpec) -> SequenceStats:
             entrances=np.array(
                 [(*e.centre_xy, e.inward_rad, e.width_m) for e in layout.entrances]
             ).reshape(-1, 4),
+            attractors=np.array(
+                [(*a.xy, a.facing_rad) for a in layout.attractors], dtype=float
+            ).reshape(-1, 3),
+            attractor_kinds=np.array([a.kind for a in layout.attractors], dtype=str),
             grid_origin_xy=np.asarray(grid.origin_xy),
             grid_resolution_m=grid.resolution_m,
             walkable=grid.free,

@@ -157,13 +157,19 @@ class GroundTruth(NamedTuple):
     """(K, 2) outline of the walkable region."""
     entrances: FloatArray
     """(E, 4) x, y, inward heading, width."""
+    attractors: FloatArray
+    """(A, 3) x, y, facing of the seats, counters, doors and spots to stand."""
+    attractor_kinds: npt.NDArray[np.str_]
     grid_origin_xy: FloatArray
     """(2,) centre of walkable-grid cell (0, 0)."""
     grid_resolution_m: float
     walkable: npt.NDArray[np.bool_]
     """(H, W) cells a body centre may occupy (rows along y)."""
     tracks: npt.NDArray[np.void]
-    """Structured (M,): frame, t_s, track_id, x, y, vx, vy, facing_rad, height_m, mode."""
+    """Structured (M,): frame, t_s, track_id, x, y, vx, vy, facing_rad, height_m, mode.
+
+    ``mode``: 0 walking, 1 waiting at an attractor, 2 standing in a group, 3 seated.
+    """
     robot_xy_yaw: FloatArray
     """(T, 3) robot pose per frame, scene frame."""
     base_height_m: float

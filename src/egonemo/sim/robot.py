@@ -64,6 +64,12 @@ def plan_robot(
         return poses
     speed = rng.uniform(*cfg.speed_range_mps)
     robot_grid = replace(grid, free=roomy, graph=grid_graph(roomy, grid.resolution_m))
+    # waypoints only where the robot can get to from its start
+    reachable = np.isfinite(flow_field(robot_grid, xy, 0.1).distance_m).reshape(-1)
+    cells = cells[reachable[cells]]
+    if cells.size < 10:  # boxed in: stay parked
+        poses[:] = (xy[0], xy[1], yaw)
+        return poses
     field = None
     goal = xy
     for t in range(n_frames):

@@ -37,6 +37,8 @@ WALK, DWELL, STAND, SIT = 0, 1, 2, 3
 """Modes: walking to a goal, waiting at an attractor, standing in a group, seated."""
 
 VISIT_KINDS = ("counter", "stand", "door")
+STRIDE_M = 1.4
+"""Length of one gait cycle (two steps); the legs swing once per stride."""
 
 
 @dataclass(frozen=True)
@@ -414,7 +416,7 @@ class Crowd:
             self._move(movers, idx, dt_s, robot_xy, robot_vel)
         self._arrivals()
         speed = np.linalg.norm(self.vel, axis=1)
-        self.phase = (self.phase + 2 * math.pi * speed / 1.4 * dt_s) % (2 * math.pi)
+        self.phase = (self.phase + 2 * math.pi * speed / STRIDE_M * dt_s) % (2 * math.pi)
         self.time_s += dt_s
 
     def _move(
@@ -463,9 +465,9 @@ class Crowd:
                 centre = self.pos[members].mean(axis=0)
                 mine = grouped & (self.group[movers] == g)
                 offset = centre - p[mine]
-                dist = np.linalg.norm(offset, axis=1, keepdims=True)
-                pull = cfg.group_cohesion_mps2 * np.maximum(dist - 0.5, 0.0)
-                force[mine] += pull * offset / np.maximum(dist, 1e-6)
+                gap = np.linalg.norm(offset, axis=1, keepdims=True)
+                pull = cfg.group_cohesion_mps2 * np.maximum(gap - 0.5, 0.0)
+                force[mine] += pull * offset / np.maximum(gap, 1e-6)
 
         # walls through the clearance field
         clearance = self.grid.sample(self.grid.clearance_m, p)

@@ -1,0 +1,106 @@
+"""The synthetic world read back through the JRDB reader matches the simulator's ground truth.
+
+This is the path real data takes: ``egonemo simulate`` writes JRDB files, ``load_sequence``
+reads them knowing nothing of the simulator, and preprocessing turns them into scan records.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import egonemo
+from egonemo.geometry import pose_from_xy_yaw, transform_points
+from egonemo.sim import load_ground_truth
+from egonemo.sim.world import SimulateConfig, simulate_dataset
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("world")
+    cfg = egonemo.load_config(
+        SimulateConfig,
+        overrides=[
+            f"out={out}",
+            "locations=1",
+            "sequences_per_location=1",
+            "duration_s=8.0",
+            "lidar_every=20",
+            "families=[corridor]",
+            "lidar.azimuth_step_deg=1.0",
+            "crowd.max_walkers=12",
+        ],
+    )
+    simulate_dataset(cfg)
+    return out
+
+
+def test_load_sequence_matches_ground_truth(world: Path) -> None:
+    (sequence,) = [p.stem for p in (world / "ground_truth").glob("*.npz")]
+    gt = load_ground_truth(world, sequence)
+    seq = egonemo.load_sequence(world, sequence)
+    assert not seq.warnings
+    # Scans: exactly the frames with clouds; poses equal the robot's, shifted to base height.
+    np.testing.assert_array_equal(seq.frame_ids, gt.lidar_frames)
+    robot = gt.robot_xy_yaw[gt.lidar_frames]
+    np.testing.assert_allclose(
+        seq.world_T_base, pose_from_xy_yaw(robot[:, 0], robot[:, 1], robot[:, 2]), atol=1e-6
+    )
+    np.testing.assert_allclose(np.diff(seq.timestamps_s), 20 * gt.frame_dt_s, rtol=1e-6)
+    # A scan is merged in the base frame: the floor lies one base height below its origin.
+    points = seq.scan(0)
+    assert points.shape[1] == 4 and points.dtype == np.float32
+    floor = points[np.abs(points[:, 2] + gt.base_height_m) < 0.05]
+    assert len(floor) > 0.05 * len(points)  # walls take most returns in a corridor
+    assert np.percentile(points[:, 2], 1) == pytest.approx(-gt.base_height_m, abs=0.05)
+
+    # Motion samples: at their times, each sample sits where the simulator had that person.
+    samples = seq.motion_samples()
+    assert len(samples) > 20
+    tracks = gt.tracks
+    t0 = seq.timestamps_s[0] - gt.lidar_frames[0] * gt.frame_dt_s
+    errors, speed_errors = [], []
+    for s in samples[::5]:
+        mine = tracks[tracks["track_id"] == s["track_id"]]
+        t = s["t_s"] - t0
+        x, y = np.interp(t, mine["t_s"], mine["x"]), np.interp(t, mine["t_s"], mine["y"])
+        vx, vy = np.interp(t, mine["t_s"], mine["vx"]), np.interp(t, mine["t_s"], mine["vy"])
+        errors.append(np.hypot(s["x"] - x, s["y"] - y))
+        speed_errors.append(abs(s["speed_mps"] - np.hypot(vx, vy)))
+    assert np.median(errors) < 0.02  # smoothing of a curving walk moves a sample by millimetres
+    assert np.percentile(speed_errors, 90) < 0.1
+
+
+def test_boxes_in_the_base_frame_land_on_true_positions(world: Path) -> None:
+    (sequence,) = [p.stem for p in (world / "ground_truth").glob("*.npz")]
+    gt = load_ground_truth(world, sequence)
+    seq = egonemo.load_sequence(world, sequence)
+    boxes = seq.boxes()
+    frame = int(gt.lidar_frames[1])
+    at = boxes.frame_id == frame
+    truth = gt.tracks[gt.tracks["frame"] == frame]
+    for tid, xy in zip(boxes.track_id[at], boxes.xy_world[at], strict=True):
+        row = truth[truth["track_id"] == tid]
+        np.testing.assert_allclose(xy, [row["x"][0], row["y"][0]], atol=1e-4)
+    # And the scan sees them: a box's world position, taken into the base frame, has returns.
+    i = int(np.flatnonzero(seq.frame_ids == frame)[0])
+    base = transform_points(np.linalg.inv(seq.world_T_base[i]), boxes.xy_world[at])
+    pts = seq.scan(i)
+    near = [np.sum(np.hypot(*(pts[:, :2] - b).T) < 0.4) for b in base if np.hypot(*b) < 8]
+    assert near and max(near) > 10
+
+
+def test_preprocess_of_the_world_gives_records(world: Path, tmp_path: Path) -> None:
+    from egonemo.data.dataset import DatasetConfig, ScanRecordDataset
+    from egonemo.data.preprocess import PreprocessConfig, preprocess
+
+    summary = preprocess(world, tmp_path / "cache", PreprocessConfig(), progress=False)
+    assert not summary.failed and summary.num_records == 6  # 8 s at 15 Hz, every 20th frame
+    ds = ScanRecordDataset(
+        tmp_path / "cache", DatasetConfig(splits=("train", "test_known", "test_unknown"))
+    )
+    rec = ds.record(0)
+    assert rec.frequency.max() == pytest.approx(1.0) and rec.visibility.mean() > 0.05
+    assert abs(rec.ground_z_m + load_ground_truth(world, rec.sequence).base_height_m) < 0.02

@@ -14,8 +14,16 @@ from collections.abc import Sequence
 from egonemo.errors import EgonemoError
 
 #: Subcommand modules under ``egonemo.commands``, in the order ``--help`` lists them.
-
-COMMANDS = ("info", "demo", "preprocess", "train", "evaluate", "estimate")
+COMMANDS = (
+    "info",
+    "simulate",
+    "preprocess",
+    "train",
+    "evaluate",
+    "estimate",
+    "plot",
+    "demo",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -24,7 +24,7 @@ def sig(q: float) -> float:
 
 
 def bce(q: float, s: float) -> float:
-    """The paper's bce(q, s) = −s log σ(q) − (1 − s) log(1 − σ(q)), written naively."""
+    """The paper's l(q, s) = −s log σ(q) − (1 − s) log(1 − σ(q)), written naively."""
     return -s * math.log(sig(q)) - (1 - s) * math.log(1 - sig(q))
 
 

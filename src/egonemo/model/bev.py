@@ -12,7 +12,7 @@ right and +y (left of the robot) up. A point belongs to cell ``floor((x + E/2) /
 
 Bilinear reads use the cell centres as sample points and clamp to the border (the same
 numbers as ``grid_sample(align_corners=False, padding_mode="border")`` on
-:meth:`BEVGrid.xy_to_normalized`); they are written as a 4-corner gather because
+:meth:`BEVGrid.xy_to_normalized`); they are written as a 4-corner row lookup because
 ``grid_sample``'s CUDA backward is not deterministic.
 """
 
@@ -102,11 +102,14 @@ def bilinear_sample(bev: Tensor, xy: Tensor, grid: BEVGrid) -> Tensor:
     x0, y0 = lo[..., 0], lo[..., 1]  # (B, M)
     x1, y1 = x0 + 1, y0 + 1
     fx, fy = frac[..., 0:1], frac[..., 1:2]  # (B, M, 1)
-    flat = bev.flatten(2)  # (B, C, H*W)
+    # Rows of a (B·H·W, C) table: index_select copies whole feature rows (fast) and its
+    # backward, index_add, is deterministic.
+    table = bev.permute(0, 2, 3, 1).reshape(b * h * w, c)  # (B·H·W, C)
+    base = (torch.arange(b, device=bev.device) * (h * w))[:, None]  # (B, 1)
 
     def corner(iy: Tensor, ix: Tensor) -> Tensor:  # (B, M) -> (B, M, C)
-        idx = (iy * w + ix)[:, None, :].expand(b, c, -1)  # (B, C, M)
-        return flat.gather(2, idx).transpose(1, 2)
+        rows = (base + iy * w + ix).reshape(-1)  # (B·M,)
+        return table.index_select(0, rows).view(b, -1, c)
 
     top = corner(y0, x0) * (1 - fx) + corner(y0, x1) * fx
     bottom = corner(y1, x0) * (1 - fx) + corner(y1, x1) * fx

@@ -18,11 +18,14 @@ import math
 import os
 import statistics
 import time
+from collections.abc import Callable
+from functools import partial
 
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from egonemo.model.network import EgoNeMo
+from egonemo.model.occupancy import occupancy_image
 from egonemo.model.presets import preset
 
 #: Top-level modules whose FLOPs are listed (FlopCounterMode names them by class).
@@ -42,6 +45,27 @@ def synthetic_scan(n: int, gen: torch.Generator) -> torch.Tensor:
     clutter = (torch.rand(n_clutter, 3, generator=gen) * 2 - 1) * torch.tensor([15, 15, 1.5])
     xyz = torch.cat([floor, walls, clutter])
     return torch.cat([xyz, torch.rand(n, 1, generator=gen)], 1)
+
+
+def encoder_only(model: EgoNeMo, clouds: list[torch.Tensor]) -> None:
+    """The stage before the backbone: pillars, or occupancy image + stem."""
+    if model.pillars is not None:
+        model.pillars(clouds)
+    else:
+        assert model.occupancy_encoder is not None
+        occ = model.cfg.occupancy
+        image = occupancy_image(clouds, model.grid, occ.band_above_floor_m, occ.floor_quantile)
+        model.occupancy_encoder(image)
+
+
+def timed(fn: Callable[[], None], repeats: int) -> list[float]:
+    fn()  # warm-up
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return times
 
 
 def forward(model: EgoNeMo, clouds: list[torch.Tensor], xy: torch.Tensor) -> None:
@@ -73,12 +97,8 @@ def main() -> None:
                 counter = FlopCounterMode(display=False)
                 with counter:
                     forward(model, clouds, xy)
-                forward(model, clouds, xy)  # warm-up
-                times = []
-                for _ in range(args.repeats):
-                    start = time.perf_counter()
-                    forward(model, clouds, xy)
-                    times.append(time.perf_counter() - start)
+                times = timed(partial(forward, model, clouds, xy), args.repeats)
+                enc = timed(partial(encoder_only, model, clouds), args.repeats)
             med = statistics.median(times)
             total = counter.get_total_flops()
             by_module = counter.get_flop_counts()
@@ -90,7 +110,8 @@ def main() -> None:
                 f"  batch {b}: median {med * 1e3:7.1f} ms ({med * 1e3 / b:6.1f} ms/scan; "
                 f"min {min(times) * 1e3:.1f}, max {max(times) * 1e3:.1f}) | "
                 f"{total / 1e9:.2f} GFLOP ({total / 1e9 / b:.2f}/scan: {', '.join(parts)}) | "
-                f"{total / med / 1e9:.1f} GFLOP/s"
+                f"{total / med / 1e9:.1f} GFLOP/s | encoder stage median "
+                f"{statistics.median(enc) * 1e3:.1f} ms (min {min(enc) * 1e3:.1f})"
             )
 
 

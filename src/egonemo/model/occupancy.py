@@ -46,6 +46,7 @@ def occupancy_image(
     image = torch.zeros(len(clouds), n * n, device=device)  # (B, H*W)
     for b, cloud in enumerate(clouds):
         pts = cloud.to(device=device, dtype=torch.float32)
+        pts = pts[pts[:, :3].isfinite().all(1)]
         ix, iy, inside = grid.cell_index(pts[:, :2])
         pts, ix, iy = pts[inside], ix[inside], iy[inside]
         height = pts[:, 2] - estimate_floor_z(pts, floor_quantile)

@@ -152,3 +152,21 @@ def test_frequency_loss_needs_visibility_for_pu_and_pni() -> None:
     for kind in ("pu", "pni"):
         with pytest.raises(ValueError, match="visibility"):
             frequency_loss(kind, q, s, None)  # type: ignore[arg-type]
+
+
+def test_unlabelled_cells_are_left_out_of_every_frequency_loss() -> None:
+    q = [1.0, -0.5, 0.2, -2.0, 0.7, 3.0]
+    s = [0.8, 0.0, 0.0, 0.0, 0.6, 0.9]
+    visible = grid([1, 1, 0, 0, 0, 1]).bool()
+    valid = grid([1, 1, 1, 1, 1, 0]).bool()  # the last cell has no label
+    # With the last cell dropped the answers are those of the five-cell tests above.
+    pni = (bce(1.0, 0.8) + bce(0.7, 0.6) + bce(0.2, 0) + bce(-2.0, 0)) / 4
+    assert frequency_pni(grid(q), grid(s), visible, valid).item() == pytest.approx(pni)
+    r = 2 / 5  # visible among the labelled cells
+    assert visible_ratio(visible, valid).tolist() == [pytest.approx(r)]
+    positive = (bce(1.0, 0.8) - bce(1.0, 0) + bce(0.7, 0.6) - bce(0.7, 0)) / 2
+    unlabelled = (bce(-0.5, 0) + bce(0.2, 0) + bce(-2.0, 0)) / 3
+    got = frequency_loss("pu", grid(q), grid(s), visible, valid)
+    assert got.item() == pytest.approx(r * positive + unlabelled)
+    plain = sum(bce(qi, si) for qi, si in zip(q[:5], s[:5], strict=True)) / 5
+    assert frequency_loss("bce", grid(q), grid(s), None, valid).item() == pytest.approx(plain)

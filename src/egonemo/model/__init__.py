@@ -7,6 +7,7 @@ Read in this order: :mod:`~egonemo.model.bev` (the grid), :mod:`~egonemo.model.p
 
 from __future__ import annotations
 
+from egonemo.model.augment import random_yaw, rotate_sample
 from egonemo.model.batch import Batch, ScanSample, collate
 from egonemo.model.bev import BEVGrid
 from egonemo.model.network import EgoNeMo, Losses, Outputs
@@ -25,4 +26,6 @@ __all__ = [
     "ScanSample",
     "collate",
     "preset",
+    "random_yaw",
+    "rotate_sample",
 ]

@@ -37,6 +37,9 @@ class Batch:
     """``(B, H, W)`` target frequency s ∈ [0, 1] on the BEV grid (needed by frequency losses)."""
     visible: Tensor | None = None
     """``(B, H, W)`` bool visibility mask m (needed by the PU and PNi losses)."""
+    frequency_valid: Tensor | None = None
+    """``(B, H, W)`` bool, False for cells without a frequency label (e.g. the corners a
+    rotation brings in from outside the crop); None means every cell is labelled."""
 
     def to(self, device: torch.device | str) -> Batch:
         """The same batch on ``device``."""
@@ -53,6 +56,7 @@ class Batch:
             motion_mask=self.motion_mask.to(device),
             frequency_score=move(self.frequency_score),
             visible=move(self.visible),
+            frequency_valid=move(self.frequency_valid),
         )
 
 
@@ -70,6 +74,8 @@ class ScanSample:
     """``(H, W)`` bool visibility mask m."""
     occupancy: Tensor | None = None
     """``(1, H, W)`` occupancy image, for occupancy-input models (else built from points)."""
+    frequency_valid: Tensor | None = None
+    """``(H, W)`` bool, False for cells without a frequency label; None: all labelled."""
 
 
 def collate(samples: Sequence[ScanSample]) -> Batch:
@@ -103,4 +109,20 @@ def collate(samples: Sequence[ScanSample]) -> Batch:
         motion_mask=mask,
         frequency_score=stack("frequency_score"),
         visible=stack("visible"),
+        frequency_valid=_stack_valid(samples),
     )
+
+
+def _stack_valid(samples: Sequence[ScanSample]) -> Tensor | None:
+    """Validity masks, all-True for scans that have a score map but no mask."""
+    if all(s.frequency_valid is None for s in samples):
+        return None
+    masks = []
+    for i, s in enumerate(samples):
+        if s.frequency_valid is not None:
+            masks.append(s.frequency_valid.bool())
+        elif s.frequency_score is not None:
+            masks.append(torch.ones_like(s.frequency_score, dtype=torch.bool))
+        else:
+            raise ValueError(f"scan {i} has frequency_valid but no frequency_score")
+    return torch.stack(masks)

@@ -20,6 +20,9 @@ Frequency, three variants, with D^P = {s > 0}, D^U = {s = 0}, D^Ni = {s = 0 and 
     PU:   L = (r_j/|D^P|) Σ_{i∈D^P} {l(q_i, s_i) − l(q_i, 0)} + (1/|D^U|) Σ_{i∈D^U} l(q_i, 0)
     PNi:  L = 1/(|D^P| + |D^Ni|) {Σ_{i∈D^P} l(q_i, s_i) + Σ_{i∈D^Ni} l(q_i, 0)}
 
+Cells without a label (``valid`` False, e.g. the corners a rotation brings in from outside
+the crop) are left out of every set, and r_j is the visible ratio of the labelled cells.
+
 PU is the unbiased positive-unlabelled risk of du Plessis et al. (2014) with the class prior
 approximated by r_j, exactly as the paper writes it. Its first term can be negative, so the
 loss can go below 0 (the unbiased estimator does not clip). The non-negative PU risk of
@@ -73,27 +76,42 @@ def frequency_bce(logits: Tensor, score: Tensor, valid: Tensor | None = None) ->
 
     ``logits``, ``score`` and ``valid`` are ``(B, H, W)``.
     """
-    keep = torch.ones_like(score, dtype=torch.bool) if valid is None else valid
+    keep = torch.ones_like(score, dtype=torch.bool) if valid is None else valid.bool()
     loss = torch.where(keep, bce_with_logits(logits, score), torch.zeros_like(logits))
     count = keep.flatten(1).sum(1).to(logits.dtype)  # (B,)
     return _mean_over_scans(loss.flatten(1).sum(1) / count.clamp_min(1.0), count > 0)
 
 
-def visible_ratio(visible: Tensor) -> Tensor:
-    """r_j: the fraction of visible cells of each scan, ``(B, H, W)`` → ``(B,)``."""
-    return visible.flatten(1).to(torch.get_default_dtype()).mean(1)
+def _labelled(score: Tensor, valid: Tensor | None) -> Tensor:
+    """``(B, HW)`` bool: the cells that take part in the frequency loss."""
+    if valid is None:
+        return torch.ones(score.shape[0], score[0].numel(), dtype=torch.bool, device=score.device)
+    return valid.flatten(1).bool()
+
+
+def visible_ratio(visible: Tensor, valid: Tensor | None = None) -> Tensor:
+    """r_j: the fraction of (labelled) cells that are visible, ``(B, H, W)`` → ``(B,)``."""
+    keep = _labelled(visible, valid)
+    seen = (visible.flatten(1).bool() & keep).sum(1).to(torch.get_default_dtype())
+    return seen / keep.sum(1).clamp_min(1).to(seen.dtype)
 
 
 def frequency_pu(
-    logits: Tensor, score: Tensor, visible: Tensor, prior: Tensor | None = None
+    logits: Tensor,
+    score: Tensor,
+    visible: Tensor,
+    prior: Tensor | None = None,
+    valid: Tensor | None = None,
 ) -> Tensor:
     """The paper's unbiased PU loss (may be negative); inputs ``(B, H, W)``.
 
     ``prior`` ``(B,)`` is r_j; by default the visible area ratio of ``visible``.
     """
-    r = visible_ratio(visible).to(logits.dtype) if prior is None else prior.to(logits.dtype)
-    pos = (score > 0).flatten(1)  # (B, HW) D^P
-    unl = ~pos  # D^U
+    r = visible_ratio(visible, valid) if prior is None else prior
+    r = r.to(device=logits.device, dtype=logits.dtype)
+    keep = _labelled(score, valid)
+    pos = (score > 0).flatten(1) & keep  # (B, HW) D^P
+    unl = (score <= 0).flatten(1) & keep  # D^U
     q, s = logits.flatten(1), score.flatten(1)
     l_pos = bce_with_logits(q, s)
     l_neg = bce_with_logits(q, torch.zeros_like(s))
@@ -102,18 +120,21 @@ def frequency_pu(
     n_unl = unl.sum(1).to(q.dtype)
     pos_term = r * torch.where(pos, l_pos - l_neg, zero).sum(1) / n_pos.clamp_min(1.0)
     unl_term = torch.where(unl, l_neg, zero).sum(1) / n_unl.clamp_min(1.0)
-    return _mean_over_scans(pos_term + unl_term, torch.ones_like(n_pos, dtype=torch.bool))
+    return _mean_over_scans(pos_term + unl_term, (n_pos + n_unl) > 0)
 
 
-def frequency_pni(logits: Tensor, score: Tensor, visible: Tensor) -> Tensor:
+def frequency_pni(
+    logits: Tensor, score: Tensor, visible: Tensor, valid: Tensor | None = None
+) -> Tensor:
     """The paper's PNi loss: positives, and invisible unlabelled cells as negatives.
 
     Visible unlabelled cells (maybe positive, never observed long enough) are left out.
     Inputs ``(B, H, W)``.
     """
     q, s = logits.flatten(1), score.flatten(1)  # (B, HW)
-    pos = s > 0  # D^P
-    neg = (~pos) & (~visible.flatten(1).bool())  # D^Ni
+    keep = _labelled(score, valid)
+    pos = (s > 0) & keep  # D^P
+    neg = (s <= 0) & keep & (~visible.flatten(1).bool())  # D^Ni
     loss = torch.where(pos, bce_with_logits(q, s), torch.zeros_like(q))
     loss = loss + torch.where(neg, bce_with_logits(q, torch.zeros_like(s)), torch.zeros_like(q))
     count = (pos | neg).sum(1).to(q.dtype)  # |D^P| + |D^Ni|
@@ -121,15 +142,19 @@ def frequency_pni(logits: Tensor, score: Tensor, visible: Tensor) -> Tensor:
 
 
 def frequency_loss(
-    kind: FrequencyLossKind, logits: Tensor, score: Tensor, visible: Tensor | None
+    kind: FrequencyLossKind,
+    logits: Tensor,
+    score: Tensor,
+    visible: Tensor | None,
+    valid: Tensor | None = None,
 ) -> Tensor:
     """Dispatch to the frequency loss of a preset (``"none"`` is not a loss)."""
     if kind == "bce":
-        return frequency_bce(logits, score)
+        return frequency_bce(logits, score, valid)
     if visible is None:
         raise ValueError(f"the {kind!r} frequency loss needs the visibility mask")
     if kind == "pu":
-        return frequency_pu(logits, score, visible)
+        return frequency_pu(logits, score, visible, valid=valid)
     if kind == "pni":
-        return frequency_pni(logits, score, visible)
+        return frequency_pni(logits, score, visible, valid)
     raise ValueError(f"unknown frequency loss {kind!r} (expected bce, pu or pni)")

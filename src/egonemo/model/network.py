@@ -160,7 +160,11 @@ class EgoNeMo(nn.Module):
                     "batch's frequency_score"
                 )
             freq = frequency_loss(
-                cfg.frequency, outputs.frequency_logits, targets.frequency_score, targets.visible
+                cfg.frequency,
+                outputs.frequency_logits,
+                targets.frequency_score,
+                targets.visible,
+                targets.frequency_valid,
             )
         return Losses(motion + cfg.frequency_weight * freq, motion, freq)
 

@@ -6,7 +6,7 @@ from collections.abc import Callable
 import pytest
 import torch
 
-from egonemo.model.batch import ScanSample, collate
+from egonemo.model.batch import Batch, ScanSample, collate
 from egonemo.model.network import EgoNeMo
 from egonemo.model.presets import PRESET_NAMES, EgoNeMoConfig
 
@@ -90,3 +90,28 @@ def test_gs_changes_only_the_mask(make_config: Callable[..., EgoNeMoConfig]) -> 
     a = model.training_losses(collate([repeated]), cfg.loss, gen)
     b = model.compute_losses(model(collate([scan])), collate([scan]), cfg.loss)
     torch.testing.assert_close(a.motion, b.motion)
+
+
+def test_batch_from_flat_matches_collate() -> None:
+    gen = torch.Generator().manual_seed(3)
+    scans = [_scan(gen, 4), _scan(gen, 0), _scan(gen, 2)]
+    ref = collate(scans)
+    # Concatenated layout with item indices, samples of the scans interleaved.
+    motion = torch.cat([s.motion for s in scans])
+    sample_batch = torch.tensor([0, 0, 0, 0, 2, 2])
+    perm = torch.tensor([4, 0, 1, 5, 2, 3])
+    flat = Batch.from_flat(
+        3,
+        torch.cat([s.points for s in scans]),
+        torch.repeat_interleave(torch.arange(3), torch.tensor([len(s.points) for s in scans])),
+        motion[perm, :2],
+        motion[perm, 2],
+        motion[perm, 3],
+        sample_batch[perm],
+        frequency_score=ref.frequency_score,
+        visible=ref.visible,
+    )
+    assert ref.points is not None and flat.points is not None
+    assert all(torch.equal(a, b) for a, b in zip(flat.points, ref.points, strict=True))
+    for name in ("motion_xy", "motion_speed_mps", "motion_heading_rad", "motion_mask"):
+        assert torch.equal(getattr(flat, name), getattr(ref, name)), name

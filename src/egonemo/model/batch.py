@@ -41,6 +41,53 @@ class Batch:
     """``(B, H, W)`` bool, False for cells without a frequency label (e.g. the corners a
     rotation brings in from outside the crop); None means every cell is labelled."""
 
+    @classmethod
+    def from_flat(
+        cls,
+        batch_size: int,
+        points: Tensor,
+        points_batch: Tensor,
+        sample_xy: Tensor,
+        sample_speed_mps: Tensor,
+        sample_heading_rad: Tensor,
+        sample_batch: Tensor,
+        frequency_score: Tensor | None = None,
+        visible: Tensor | None = None,
+        occupancy: Tensor | None = None,
+    ) -> Batch:
+        """A batch from concatenated clouds ``(P, 4)`` and samples ``(S, ...)`` with item indices.
+
+        ``points_batch (P,)`` and ``sample_batch (S,)`` say which of the ``batch_size`` scans each
+        point and sample belongs to (samples of one scan keep their order). Maps are
+        ``(B, H, W)``; ``occupancy`` may be ``(B, H, W)`` or ``(B, 1, H, W)``.
+        """
+        clouds = [points[points_batch == b] for b in range(batch_size)]
+        counts = torch.bincount(sample_batch, minlength=batch_size)  # (B,)
+        m = int(counts.max()) if len(sample_batch) else 0
+        order = torch.argsort(sample_batch, stable=True)
+        item = sample_batch[order]
+        slot = torch.arange(len(item), device=item.device) - (counts.cumsum(0) - counts)[item]
+        xy = sample_xy.new_zeros(batch_size, m, 2)
+        speed = sample_speed_mps.new_zeros(batch_size, m)
+        heading = sample_heading_rad.new_zeros(batch_size, m)
+        mask = torch.zeros(batch_size, m, dtype=torch.bool, device=sample_xy.device)
+        xy[item, slot] = sample_xy[order]
+        speed[item, slot] = sample_speed_mps[order]
+        heading[item, slot] = sample_heading_rad[order]
+        mask[item, slot] = True
+        if occupancy is not None and occupancy.ndim == 3:
+            occupancy = occupancy[:, None]
+        return cls(
+            points=clouds,
+            occupancy=None if occupancy is None else occupancy.float(),
+            motion_xy=xy,
+            motion_speed_mps=speed,
+            motion_heading_rad=heading,
+            motion_mask=mask,
+            frequency_score=frequency_score,
+            visible=None if visible is None else visible.bool(),
+        )
+
     def to(self, device: torch.device | str) -> Batch:
         """The same batch on ``device``."""
 

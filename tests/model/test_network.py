@@ -66,6 +66,15 @@ def test_occupancy_model_accepts_images_and_points_model_refuses_them(
     pts = EgoNeMo(make_config("motion", "points").model)
     with pytest.raises(ValueError, match="takes point clouds"):
         pts.encode(torch.zeros(1, 1, 100, 100))
+    # A batch carrying both: each model takes its own input.
+    gen = torch.Generator().manual_seed(4)
+    scan = _scan(gen, 3)
+    both = collate([ScanSample(scan.points, scan.motion, occupancy=torch.ones(1, 100, 100))])
+    pts.eval()
+    occ.eval()
+    with torch.no_grad():
+        torch.testing.assert_close(pts(both).bev, pts.encode([scan.points]))
+        torch.testing.assert_close(occ(both).bev, occ.encode(torch.ones(1, 1, 100, 100)))
 
 
 def test_motion_reads_padding_at_the_origin(make_config: Callable[..., EgoNeMoConfig]) -> None:

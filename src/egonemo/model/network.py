@@ -62,7 +62,9 @@ class EgoNeMo(nn.Module):
             self.pillars = PillarEncoder(cfg.grid, p.channels, p.z_range_m, p.bn_momentum)
             encoder_channels = p.channels
         else:
-            self.occupancy_encoder = OccupancyEncoder(cfg.occupancy.stem_channels)
+            self.occupancy_encoder = OccupancyEncoder(
+                cfg.occupancy.stem_channels, cfg.backbone.bn_momentum
+            )
             encoder_channels = self.occupancy_encoder.channels
         bb = cfg.backbone
         self.backbone = BEVBackbone(
@@ -135,7 +137,10 @@ class EgoNeMo(nn.Module):
     # ------------------------------------------------------------------ training
 
     def forward(self, batch: Batch) -> Outputs:
-        inputs = batch.occupancy if batch.occupancy is not None else batch.points
+        # An occupancy model uses the batch's images when it has them; a points model ignores
+        # them (batches may carry both).
+        use_images = self.occupancy_encoder is not None and batch.occupancy is not None
+        inputs = batch.occupancy if use_images else batch.points
         if inputs is None:
             raise ValueError("the batch has neither points nor occupancy images")
         bev = self.encode(inputs)

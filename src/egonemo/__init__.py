@@ -14,6 +14,7 @@ from egonemo.data.sit import load_sit_sequence
 from egonemo.data.trajectories import load_trajectory_csv
 from egonemo.errors import DataError, EgonemoError
 from egonemo.mixture import SWGMM, Modes
+from egonemo.model.estimator import MoDEstimator
 
 try:
     __version__ = version("egonemo")
@@ -25,6 +26,7 @@ __all__ = [
     "ConfigError",
     "DataError",
     "EgonemoError",
+    "MoDEstimator",
     "Modes",
     "__version__",
     "load_cliff_map",

@@ -37,6 +37,56 @@ class Batch:
     """``(B, H, W)`` target frequency s ∈ [0, 1] on the BEV grid (needed by frequency losses)."""
     visible: Tensor | None = None
     """``(B, H, W)`` bool visibility mask m (needed by the PU and PNi losses)."""
+    frequency_valid: Tensor | None = None
+    """``(B, H, W)`` bool, False for cells without a frequency label (e.g. the corners a
+    rotation brings in from outside the crop); None means every cell is labelled."""
+
+    @classmethod
+    def from_flat(
+        cls,
+        batch_size: int,
+        points: Tensor,
+        points_batch: Tensor,
+        sample_xy: Tensor,
+        sample_speed_mps: Tensor,
+        sample_heading_rad: Tensor,
+        sample_batch: Tensor,
+        frequency_score: Tensor | None = None,
+        visible: Tensor | None = None,
+        occupancy: Tensor | None = None,
+    ) -> Batch:
+        """A batch from concatenated clouds ``(P, 4)`` and samples ``(S, ...)`` with item indices.
+
+        ``points_batch (P,)`` and ``sample_batch (S,)`` say which of the ``batch_size`` scans each
+        point and sample belongs to (samples of one scan keep their order). Maps are
+        ``(B, H, W)``; ``occupancy`` may be ``(B, H, W)`` or ``(B, 1, H, W)``.
+        """
+        clouds = [points[points_batch == b] for b in range(batch_size)]
+        counts = torch.bincount(sample_batch, minlength=batch_size)  # (B,)
+        m = int(counts.max()) if len(sample_batch) else 0
+        order = torch.argsort(sample_batch, stable=True)
+        item = sample_batch[order]
+        slot = torch.arange(len(item), device=item.device) - (counts.cumsum(0) - counts)[item]
+        xy = sample_xy.new_zeros(batch_size, m, 2)
+        speed = sample_speed_mps.new_zeros(batch_size, m)
+        heading = sample_heading_rad.new_zeros(batch_size, m)
+        mask = torch.zeros(batch_size, m, dtype=torch.bool, device=sample_xy.device)
+        xy[item, slot] = sample_xy[order]
+        speed[item, slot] = sample_speed_mps[order]
+        heading[item, slot] = sample_heading_rad[order]
+        mask[item, slot] = True
+        if occupancy is not None and occupancy.ndim == 3:
+            occupancy = occupancy[:, None]
+        return cls(
+            points=clouds,
+            occupancy=None if occupancy is None else occupancy.float(),
+            motion_xy=xy,
+            motion_speed_mps=speed,
+            motion_heading_rad=heading,
+            motion_mask=mask,
+            frequency_score=frequency_score,
+            visible=None if visible is None else visible.bool(),
+        )
 
     def to(self, device: torch.device | str) -> Batch:
         """The same batch on ``device``."""
@@ -53,6 +103,7 @@ class Batch:
             motion_mask=self.motion_mask.to(device),
             frequency_score=move(self.frequency_score),
             visible=move(self.visible),
+            frequency_valid=move(self.frequency_valid),
         )
 
 
@@ -70,6 +121,8 @@ class ScanSample:
     """``(H, W)`` bool visibility mask m."""
     occupancy: Tensor | None = None
     """``(1, H, W)`` occupancy image, for occupancy-input models (else built from points)."""
+    frequency_valid: Tensor | None = None
+    """``(H, W)`` bool, False for cells without a frequency label; None: all labelled."""
 
 
 def collate(samples: Sequence[ScanSample]) -> Batch:
@@ -103,4 +156,20 @@ def collate(samples: Sequence[ScanSample]) -> Batch:
         motion_mask=mask,
         frequency_score=stack("frequency_score"),
         visible=stack("visible"),
+        frequency_valid=_stack_valid(samples),
     )
+
+
+def _stack_valid(samples: Sequence[ScanSample]) -> Tensor | None:
+    """Validity masks, all-True for scans that have a score map but no mask."""
+    if all(s.frequency_valid is None for s in samples):
+        return None
+    masks = []
+    for i, s in enumerate(samples):
+        if s.frequency_valid is not None:
+            masks.append(s.frequency_valid.bool())
+        elif s.frequency_score is not None:
+            masks.append(torch.ones_like(s.frequency_score, dtype=torch.bool))
+        else:
+            raise ValueError(f"scan {i} has frequency_valid but no frequency_score")
+    return torch.stack(masks)

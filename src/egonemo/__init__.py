@@ -10,6 +10,8 @@ from importlib.metadata import PackageNotFoundError, version
 from egonemo.config import ConfigError, load_config
 from egonemo.errors import DataError, EgonemoError
 from egonemo.mixture import SWGMM, Modes
+from egonemo.predict import predict_trajectories
+from egonemo.predict.baselines import cliff_lhmp, constant_velocity
 
 try:
     __version__ = version("egonemo")
@@ -23,5 +25,8 @@ __all__ = [
     "EgonemoError",
     "Modes",
     "__version__",
+    "cliff_lhmp",
+    "constant_velocity",
     "load_config",
+    "predict_trajectories",
 ]

@@ -1,0 +1,166 @@
+"""The observed velocity of a pedestrian: a kernel-weighted average over its past steps.
+
+``getObservedVelocity`` of the paper's Algorithm 1 (appendix A): per-step velocities are the
+finite differences of consecutive positions, ``(x_i − x_{i−1}) / Δt``; the current velocity is
+their weighted average with weight ``exp(−age_s / σ_t)``, where ``age_s`` is how long ago the
+step ended (the newest step has age 0 and weight 1, each older one ``exp(−Δt/σ_t)`` times
+less; σ_t = 1.5 s). CLiFF-LHMP instead uses a half-Gaussian over the step index,
+``exp(−age_steps² / (2σ²))`` with σ = 1.5 samples; both kernels are here.
+
+How speed and heading are averaged:
+
+- speed is the weighted mean of the step speeds ``|v_i|``, so a turning walker does not slow
+  down the way the length of the mean vector would;
+- heading is the direction of the weighted mean velocity *vector*, i.e. the circular mean of
+  the step headings weighted by kernel × step length. A step of zero length has no direction,
+  so it must carry no heading weight (a unit-vector circular mean would count it as 0 rad).
+
+Missing steps: a history may be NaN-padded at the start (a track seen for fewer than
+``T_obs`` frames). A step counts only when both of its positions are finite; a pedestrian with
+no such step (``T_obs = 1`` or a single finite position) has no observed velocity, and gets
+``no_history_speed_mps`` (default 0: it stands still) with heading 0 and ``has_velocity`` False.
+
+The exponential kernel has a recursive form: pushing a new step multiplies every old weight by
+``exp(−Δt/σ_t)`` and adds the new one with weight 1. :class:`VelocityAverage` keeps the four
+running sums (Σw, Σwρ, Σw v_x, Σw v_y), so Algorithm 1 re-estimates ``v_obs`` from
+``T_obs ∪ T_fut`` after every predicted step in O(1) instead of re-weighting the history.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal, NamedTuple
+
+import torch
+from torch import Tensor
+
+from egonemo.mixture import wrap_heading
+
+Kernel = Literal["exponential", "gaussian"]
+
+
+class ObservedVelocity(NamedTuple):
+    """A velocity estimate per pedestrian, each ``(P,)``."""
+
+    speed_mps: Tensor
+    heading_rad: Tensor
+    """In [0, 2π); 0 where ``has_velocity`` is False."""
+    has_velocity: Tensor
+    """Bool: at least one finite step was observed."""
+
+
+def step_velocities(observed_xy: Tensor, dt_s: float) -> tuple[Tensor, Tensor, Tensor]:
+    """Finite-difference velocities of ``(P, T, 2)`` histories.
+
+    Returns ``vx_mps``, ``vy_mps`` ``(P, T−1)`` (0 where missing) and ``valid`` ``(P, T−1)``,
+    True where both positions of the step are finite.
+    """
+    diff = (observed_xy[:, 1:] - observed_xy[:, :-1]) / dt_s  # (P, T-1, 2)
+    valid = torch.isfinite(diff).all(-1)
+    diff = torch.where(valid[..., None], diff, torch.zeros_like(diff))
+    return diff[..., 0], diff[..., 1], valid
+
+
+def kernel_weights(
+    num_steps: int,
+    dt_s: float,
+    kernel: Kernel = "exponential",
+    time_scale_s: float = 1.5,
+    sigma_steps: float = 1.5,
+    *,
+    dtype: torch.dtype = torch.float64,
+    device: torch.device | None = None,
+) -> Tensor:
+    """Weights ``(num_steps,)`` of steps ordered oldest to newest (the newest has weight 1).
+
+    ``exponential``: ``exp(−age_s / time_scale_s)`` with ``age_s = age_steps · dt_s``;
+    ``gaussian``: ``exp(−age_steps² / (2 sigma_steps²))`` (CLiFF-LHMP).
+    """
+    age_steps = torch.arange(num_steps - 1, -1, -1, dtype=dtype, device=device)
+    if kernel == "exponential":
+        return torch.exp(-age_steps * dt_s / time_scale_s)
+    if kernel == "gaussian":
+        return torch.exp(-0.5 * (age_steps / sigma_steps) ** 2)
+    raise ValueError(f"kernel must be 'exponential' or 'gaussian', got {kernel!r}")
+
+
+class VelocityAverage(NamedTuple):
+    """Running sums of the exponentially weighted velocity average, ``(B, 4)``.
+
+    Columns: Σw, Σw·ρ, Σw·v_x, Σw·v_y. Immutable: :meth:`push` returns a new average.
+    """
+
+    sums: Tensor
+    decay: float
+    """``exp(−Δt/σ_t)``: the factor every old weight is multiplied by per step."""
+
+    @classmethod
+    def from_history(
+        cls, observed_xy: Tensor, dt_s: float, time_scale_s: float = 1.5
+    ) -> VelocityAverage:
+        """The average over NaN-padded histories ``(P, T, 2)``, exponential kernel."""
+        vx, vy, valid = step_velocities(observed_xy, dt_s)
+        w = kernel_weights(
+            vx.shape[1], dt_s, "exponential", time_scale_s, dtype=vx.dtype, device=vx.device
+        )
+        w = w * valid  # (P, T-1)
+        speed = torch.hypot(vx, vy)
+        sums = torch.stack([w.sum(1), (w * speed).sum(1), (w * vx).sum(1), (w * vy).sum(1)], -1)
+        return cls(sums, math.exp(-dt_s / time_scale_s))
+
+    def repeat_interleave(self, repeats: int) -> VelocityAverage:
+        """Each row repeated ``repeats`` times in place (pedestrians → rollouts)."""
+        return VelocityAverage(self.sums.repeat_interleave(repeats, 0), self.decay)
+
+    def push(self, speed_mps: Tensor, heading_rad: Tensor) -> VelocityAverage:
+        """The average after one more step with velocity ``(speed_mps, heading_rad)`` ``(B,)``."""
+        new = torch.stack(
+            [
+                torch.ones_like(speed_mps),
+                speed_mps,
+                speed_mps * torch.cos(heading_rad),
+                speed_mps * torch.sin(heading_rad),
+            ],
+            -1,
+        )
+        return VelocityAverage(self.sums * self.decay + new, self.decay)
+
+    def estimate(self, no_history_speed_mps: float = 0.0) -> ObservedVelocity:
+        """The current observed velocity ``(B,)``."""
+        total = self.sums[:, 0]
+        has = total > 0
+        speed = torch.where(
+            has,
+            self.sums[:, 1] / torch.where(has, total, torch.ones_like(total)),
+            torch.full_like(total, no_history_speed_mps),
+        )
+        heading = wrap_heading(torch.atan2(self.sums[:, 3], self.sums[:, 2]))
+        return ObservedVelocity(speed, heading, has)
+
+
+def observed_velocity(
+    observed_xy: Tensor,
+    dt_s: float,
+    *,
+    kernel: Kernel = "exponential",
+    time_scale_s: float = 1.5,
+    sigma_steps: float = 1.5,
+    no_history_speed_mps: float = 0.0,
+) -> ObservedVelocity:
+    """``getObservedVelocity`` of NaN-padded histories ``(P, T_obs, 2)`` sampled every ``dt_s``.
+
+    See the module docstring for the kernels and the handling of missing steps.
+    """
+    if kernel == "exponential":
+        return VelocityAverage.from_history(observed_xy, dt_s, time_scale_s).estimate(
+            no_history_speed_mps
+        )
+    vx, vy, valid = step_velocities(observed_xy, dt_s)
+    w = kernel_weights(vx.shape[1], dt_s, kernel, time_scale_s, sigma_steps, dtype=vx.dtype)
+    w = w.to(vx.device) * valid
+    total = w.sum(1)
+    has = total > 0
+    mean_speed = (w * torch.hypot(vx, vy)).sum(1) / torch.where(has, total, torch.ones_like(total))
+    speed = torch.where(has, mean_speed, torch.full_like(total, no_history_speed_mps))
+    heading = wrap_heading(torch.atan2((w * vy).sum(1), (w * vx).sum(1)))
+    return ObservedVelocity(speed, heading, has)

@@ -30,13 +30,17 @@ Decisions where the paper leaves room (each a field of :class:`HMPConfig`):
   matters if the posterior's speed is used; with σ_ρ = 0.01 m/s that speed moves towards the
   map's by a fraction σ_ρ²/(σ_ρ² + σ²_speed) per step, i.e. it stays close to the current speed
   and drifts slowly to the map's. ``"observed"`` keeps the observed speed (CLiFF-LHMP's rule).
-- **Anchoring** (``anchor="observed"``, appendix A, exactly): the increment is measured from
-  ``θ_obs`` but added to ``θ_{t−1}``. Because ``θ_obs`` lags the predicted headings (it
-  averages them with σ_t), the increment keeps the sign of the turn after ``θ_{t−1}`` has
-  reached the mode: a turn overshoots the mode slightly and settles back as ``θ_obs`` catches
-  up (a damped second-order response), and a rollout cannot spin in circles because the turn
-  stops once the *observed* heading matches the mode. ``anchor="previous"`` is CLiFF-style
-  blending towards the mode from ``θ_{t−1}`` (ablation).
+- **Anchoring** (``anchor="appendix"``, the default: appendix A's equation exactly,
+  ``θ_t = θ_{t−1} + κ(Δ)Δ`` with ``Δ = wrap(θ_{M,t} − θ_obs)``). The increment is measured
+  from ``θ_obs`` but added to ``θ_{t−1}``, and ``θ_{M,t}`` is the *reweighted* mode, which sits
+  a fraction ``1 − g`` of the way from the map's mode back at ``θ_{t−1}``
+  (``g = σ_θ²Δt² / (σ²_heading + σ_θ²Δt²)``). Linearised (κ ≈ 1, ``a = exp(−Δt/σ_t)``), the
+  error to a uniform flow evolves with a 2×2 matrix of determinant ``(2 − g)·a``: the update
+  is stable only where ``g > 2 − 1/a`` (0.75 at the paper's Δt and σ_t, i.e. map heading stds
+  below ≈ 0.077 rad). On broad modes it overshoots and can turn full circles before κ damps
+  it; on a flat (agnostic) map a tiny pull grows ≈ 1.6× per step. Both are pinned by tests.
+  ``anchor="observed"`` (``θ_t = θ_obs + κ(Δ)Δ``: base and difference at θ_obs) is stable,
+  converging at rate ``1 − g``; ``anchor="previous"`` is CLiFF-style blending from θ_{t−1}.
 - **Which mode is "closest".** ``match_on="prior"`` (default) compares the *map's*
   component means (before reweighting) with the map mean of the mode followed at t−1. The
   posterior means all move with the current velocity (the transition Gaussian is much tighter

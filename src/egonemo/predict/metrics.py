@@ -105,8 +105,13 @@ def summarize(errors: DisplacementErrors) -> ErrorSummary:
     num = scored.sum(0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        means = [np.nanmean(a, axis=0) for a in errors[1:]]
-    return ErrorSummary(errors.horizons, *means, num, scored.shape[0] - num)
+        ade_min, ade_mean, fde_min, fde_mean = (
+            np.nanmean(a, axis=0)
+            for a in (errors.ade_min, errors.ade_mean, errors.fde_min, errors.fde_mean)
+        )
+    return ErrorSummary(
+        errors.horizons, ade_min, ade_mean, fde_min, fde_mean, num, scored.shape[0] - num
+    )
 
 
 def expected_min_over_subsets(errors: npt.ArrayLike, k: int) -> np.ndarray:

@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 import torch
 
+from egonemo.mixture import SWGMM
 from egonemo.predict import GridField, HMPConfig, predict_trajectories, rollout_hmp
 from egonemo.predict.baselines import constant_velocity
+from egonemo.predict.hmp import reweighted_modes
 
 from .helpers import DT, diag_mixture, straight_walker, uniform_field
 
@@ -234,3 +236,25 @@ def test_types_and_errors():
         predict_trajectories(field, bad)
     with pytest.raises(ValueError, match=r"\(P, T_obs"):
         predict_trajectories(field, obs[0])
+
+
+def test_reweighted_modes_equal_the_library_posterior():
+    gen = torch.Generator().manual_seed(0)
+    mix = SWGMM.from_raw(torch.randn(40, 4, 6, generator=gen, dtype=torch.float64))
+    speed = torch.rand(40, generator=gen, dtype=torch.float64) * 2
+    heading = torch.rand(40, generator=gen, dtype=torch.float64) * 2 * math.pi
+    w, s, a = reweighted_modes(mix, speed, heading, 0.01**2, 0.133**2)
+    post = mix.product_with_gaussian(speed, heading, 0.01**2, 0.133**2)
+    torch.testing.assert_close(w, post.weights)
+    torch.testing.assert_close(s, post.mean_speed)
+    diff = torch.remainder(a - post.mean_heading + math.pi, 2 * math.pi) - math.pi
+    torch.testing.assert_close(diff, torch.zeros_like(diff), atol=1e-9, rtol=0)
+
+
+def test_nan_map_output_falls_back_instead_of_poisoning_the_rollout():
+    raw = torch.full((1, 1, 2, 6), math.nan, dtype=torch.float64)
+    field = GridField(SWGMM.from_raw(raw), (-50.0, -50.0), 100.0)
+    obs = straight_walker(1.0, 0.7)[None]
+    r = rollout_hmp(field, obs, DT, 6, 2)
+    np.testing.assert_allclose(r.xy.numpy(), constant_velocity(None, obs, DT, 6, 2), atol=1e-12)
+    assert bool(r.fallback.all())

@@ -50,8 +50,7 @@ def test_push_equals_recomputing_over_the_longer_history():
     track = _t([[[0, 0], [0.4, 0.1], [0.9, 0.1], [1.2, 0.5]]])
     avg = VelocityAverage.from_history(track[:, :3], 0.333, 1.5)
     step = track[:, 3] - track[:, 2]
-    pushed = avg.push(
-        torch.hypot(step[:, 0], step[:, 1]) / 0.333, torch.atan2(step[:, 1], step[:, 0])
-    )
+    pushed = avg.push(torch.hypot(step[:, 0], step[:, 1]) / 0.333, step / 0.333)
     full = VelocityAverage.from_history(track, 0.333, 1.5)
-    torch.testing.assert_close(pushed.sums, full.sums)
+    for a, b in zip(pushed[:3], full[:3], strict=True):
+        torch.testing.assert_close(a, b)

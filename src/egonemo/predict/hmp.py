@@ -74,7 +74,7 @@ import torch
 from torch import Tensor
 
 from egonemo.field import MoDField
-from egonemo.mixture import wrap_heading, wrap_residual
+from egonemo.mixture import SWGMM, wrap_heading, wrap_residual
 from egonemo.predict._rollout import (
     Fallback,
     Rollouts,
@@ -118,6 +118,32 @@ class HMPConfig:
     """Observed speed of a pedestrian with fewer than two finite observed positions."""
 
 
+def reweighted_modes(
+    mix: SWGMM, speed_mps: Tensor, heading_rad: Tensor, speed_var: float, heading_var: float
+) -> tuple[Tensor, Tensor, Tensor]:
+    """Weights, mean speeds and mean headings ``(B, K)`` of ``mix · N(v; v_{t−1}, S)``.
+
+    The posterior of :meth:`SWGMM.product_with_gaussian` (nearest winding, K kept), without the
+    posterior covariances that Algorithm 1 never uses, in about half the tensor operations
+    (the rollout's cost is per-op overhead). With S = diag(speed_var, heading_var),
+    A = Σ_k + S, d = m − μ_k and u = A⁻¹d: μ'_k = m − S u and
+    log w'_k = log w_k − ½ (dᵀu + log det A) + const. Headings are not wrapped.
+    """
+    m_s = speed_mps.to(mix.dtype)[:, None]
+    m_a = heading_rad.to(mix.dtype)[:, None]
+    std_s, std_a = mix.std_speed, mix.std_heading
+    cov = mix.rho * std_s * std_a
+    a11 = std_s * std_s + speed_var
+    a22 = std_a * std_a + heading_var
+    det = a11 * a22 - cov * cov
+    d_s = m_s - mix.mean_speed
+    d_a = wrap_residual(m_a - mix.mean_heading)
+    u1 = (a22 * d_s - cov * d_a) / det
+    u2 = (a11 * d_a - cov * d_s) / det
+    logit = mix.log_weights - 0.5 * (d_s * u1 + d_a * u2 + torch.log(det))
+    return torch.softmax(logit, -1), m_s - speed_var * u1, m_a - heading_var * u2
+
+
 def rollout_hmp(
     field: MoDField,
     observed_xy: npt.ArrayLike | Tensor,
@@ -142,74 +168,77 @@ def rollout_hmp(
 
     avg = VelocityAverage.from_history(obs, dt_s, cfg.sigma_t_s).repeat_interleave(k)
     v_obs = avg.estimate(cfg.no_history_speed_mps)
+    obs_speed, obs_heading = v_obs.speed_mps, v_obs.heading_rad  # v_obs, (B,)
     pos = obs[:, -1].repeat_interleave(k, 0)  # (B, 2), rollout b = p·k + j
-    speed, heading = v_obs.speed_mps, v_obs.heading_rad  # v_{t−1}, (B,)
-    mode_vx = torch.zeros(num_roll, dtype=dtype, device=device)  # v_{M,t−1} as a vector
-    mode_vy = torch.zeros_like(mode_vx)
+    speed, heading = obs_speed, obs_heading  # v_{t−1}; headings unwrapped inside the loop
+    zeros = torch.zeros(num_roll, dtype=dtype, device=device)
+    mode_v = torch.complex(zeros, zeros)  # v_{M,t−1} (map means) as v_x + i·v_y
     assigned = torch.zeros(num_roll, dtype=torch.bool, device=device)
     rank = torch.arange(k, device=device).repeat(num_ped)  # j of each rollout
+    out_xy, out_speed, out_heading, out_fallback = [], [], [], []
 
-    out_xy = torch.empty(num_roll, horizon, 2, dtype=dtype, device=device)
-    out_speed = torch.empty(num_roll, horizon, dtype=dtype, device=device)
-    out_heading = torch.empty_like(out_speed)
-    out_fallback = torch.empty(num_roll, horizon, dtype=torch.bool, device=device)
-
-    for t in range(horizon):
-        pos = pos + dt_s * torch.stack([speed * torch.cos(heading), speed * torch.sin(heading)], -1)
+    # Velocities are complex numbers ρ·e^{iθ} (torch.polar): one op instead of cos, sin,
+    # multiply and stack, because the rollout's cost is per-op overhead, not arithmetic.
+    velocity = torch.view_as_real(torch.polar(speed, heading))  # (B, 2)
+    for _ in range(horizon):
+        pos = pos + dt_s * velocity
         prior = field.query(pos)
-        post = prior.product_with_gaussian(speed, heading, speed_var, heading_var)
-        weights = post.weights.to(dtype)  # (B, K)
-        comp_speed = post.mean_speed.to(dtype)
-        comp_heading = post.mean_heading.to(dtype)
-        usable = (weights > cfg.w_th) & torch.isfinite(comp_speed) & torch.isfinite(comp_heading)
-        usable &= field_support(field, pos)[:, None]
-        num_usable = usable.sum(-1)  # (B,)
-        has_mode = num_usable > 0
+        weights, comp_speed, comp_heading = reweighted_modes(
+            prior, speed, heading, speed_var, heading_var
+        )  # (B, K) each
+        # A NaN anywhere in a component makes its whole row's weights NaN: not usable.
+        usable = (weights > cfg.w_th) & field_support(field, pos)[:, None]
+        has_mode = usable.any(-1)  # (B,)
 
-        # First usable step: rollout j takes the (j mod n)-th heaviest usable component.
-        by_weight = torch.argsort(torch.where(usable, weights, -1.0), dim=-1, descending=True)
-        first = by_weight.gather(1, (rank % num_usable.clamp(min=1))[:, None])[:, 0]
-        # Later steps: the usable component closest to the previous mode, in velocity space.
-        match = prior if cfg.match_on == "prior" else post
-        match_speed, match_heading = match.mean_speed.to(dtype), match.mean_heading.to(dtype)
-        comp_vx = match_speed * torch.cos(match_heading)
-        comp_vy = match_speed * torch.sin(match_heading)
-        dist2 = (comp_vx - mode_vx[:, None]) ** 2 + (comp_vy - mode_vy[:, None]) ** 2
-        closest = torch.where(usable, dist2, torch.inf).argmin(-1)
-        chosen = torch.where(assigned, closest, first)[:, None]
-        m_speed = comp_speed.gather(1, chosen)[:, 0].clamp(min=0.0)
-        m_heading = comp_heading.gather(1, chosen)[:, 0]
+        # The usable component closest to the previous mode, in velocity space.
+        if cfg.match_on == "prior":
+            comp_v = torch.polar(prior.mean_speed, prior.mean_heading)
+        else:
+            comp_v = torch.polar(comp_speed, comp_heading)
+        dist = (comp_v - mode_v[:, None]).abs()
+        chosen = torch.where(usable, dist, torch.inf).argmin(-1, keepdim=True)  # (B, 1)
+        if not bool(assigned.all()):
+            # First usable step: rollout j takes the (j mod n)-th heaviest usable component.
+            num_usable = usable.sum(-1).clamp(min=1)
+            order = torch.argsort(torch.where(usable, weights, -1.0), dim=-1, descending=True)
+            first = order.gather(1, (rank % num_usable)[:, None])
+            chosen = torch.where(assigned[:, None], chosen, first)
+        m_speed = comp_speed.gather(1, chosen)[:, 0].to(dtype).clamp(min=0.0)
+        m_heading = comp_heading.gather(1, chosen)[:, 0].to(dtype)
 
-        theta_ref = heading if cfg.anchor == "previous" else v_obs.heading_rad
-        theta_base = v_obs.heading_rad if cfg.anchor == "observed" else heading
+        theta_ref = heading if cfg.anchor == "previous" else obs_heading
+        theta_base = obs_heading if cfg.anchor == "observed" else heading
         delta = wrap_residual(m_heading - theta_ref)
-        new_heading = wrap_heading(theta_base + torch.exp(-cfg.beta * delta * delta) * delta)
-        new_speed = m_speed if cfg.speed_source == "mode" else v_obs.speed_mps
+        new_heading = theta_base + torch.exp(-cfg.beta * delta * delta) * delta
+        new_speed = m_speed if cfg.speed_source == "mode" else obs_speed
 
         fb_speed = torch.zeros_like(speed) if cfg.fallback == "stop" else speed
         speed = torch.where(has_mode, new_speed, fb_speed)
         heading = torch.where(has_mode, new_heading, heading)
-        mode_vx = torch.where(has_mode, comp_vx.gather(1, chosen)[:, 0], mode_vx)
-        mode_vy = torch.where(has_mode, comp_vy.gather(1, chosen)[:, 0], mode_vy)
+        mode_v = torch.where(has_mode, comp_v.gather(1, chosen)[:, 0].to(mode_v.dtype), mode_v)
         assigned |= has_mode
-        avg = avg.push(speed, heading)
-        v_obs = avg.estimate(cfg.no_history_speed_mps)
+        velocity = torch.view_as_real(torch.polar(speed, heading))
+        avg = avg.push(speed, velocity)
+        obs_speed, obs_heading = avg.estimate_after_push()
 
-        out_xy[:, t] = pos
-        out_speed[:, t] = speed
-        out_heading[:, t] = heading
-        out_fallback[:, t] = ~has_mode
+        out_xy.append(pos)
+        out_speed.append(speed)
+        out_heading.append(heading)
+        out_fallback.append(~has_mode)
+
+    xy = torch.stack(out_xy, 1)  # (B, H, 2)
+    fallback = torch.stack(out_fallback, 1)
 
     if cfg.fallback == "end":
         # A rollout ends at its first step without a mode: that position is still its last.
-        gone = torch.cumsum(out_fallback.long(), dim=1) > 0
+        gone = torch.cumsum(fallback.long(), dim=1) > 0
         gone = torch.cat([torch.zeros_like(gone[:, :1]), gone[:, :-1]], dim=1)
-        out_xy = torch.where(gone[..., None], torch.nan, out_xy)
+        xy = torch.where(gone[..., None], torch.nan, xy)
     return Rollouts(
-        out_xy.reshape(num_ped, k, horizon, 2),
-        out_speed.reshape(num_ped, k, horizon),
-        out_heading.reshape(num_ped, k, horizon),
-        out_fallback.reshape(num_ped, k, horizon),
+        xy.reshape(num_ped, k, horizon, 2),
+        torch.stack(out_speed, 1).reshape(num_ped, k, horizon),
+        wrap_heading(torch.stack(out_heading, 1)).reshape(num_ped, k, horizon),
+        fallback.reshape(num_ped, k, horizon),
     )
 
 

@@ -21,8 +21,8 @@ no such step (``T_obs = 1`` or a single finite position) has no observed velocit
 ``no_history_speed_mps`` (default 0: it stands still) with heading 0 and ``has_velocity`` False.
 
 The exponential kernel has a recursive form: pushing a new step multiplies every old weight by
-``exp(−Δt/σ_t)`` and adds the new one with weight 1. :class:`VelocityAverage` keeps the four
-running sums (Σw, Σwρ, Σw v_x, Σw v_y), so Algorithm 1 re-estimates ``v_obs`` from
+``exp(−Δt/σ_t)`` and adds the new one with weight 1. :class:`VelocityAverage` keeps the
+running sums (Σw, Σwρ, Σw v), so Algorithm 1 re-estimates ``v_obs`` from
 ``T_obs ∪ T_fut`` after every predicted step in O(1) instead of re-weighting the history.
 """
 
@@ -85,12 +85,18 @@ def kernel_weights(
 
 
 class VelocityAverage(NamedTuple):
-    """Running sums of the exponentially weighted velocity average, ``(B, 4)``.
+    """Running sums of the exponentially weighted velocity average over ``B`` histories.
 
-    Columns: Σw, Σw·ρ, Σw·v_x, Σw·v_y. Immutable: :meth:`push` returns a new average.
+    Immutable: :meth:`push` returns a new average. Σw, Σw·ρ and Σw·v are kept apart (not
+    stacked) because the predictor pushes once per step and each op costs microseconds.
     """
 
-    sums: Tensor
+    weight: Tensor
+    """(B,) Σw."""
+    speed_sum: Tensor
+    """(B,) Σw·ρ, m/s."""
+    velocity_sum: Tensor
+    """(B, 2) Σw·(v_x, v_y), m/s."""
     decay: float
     """``exp(−Δt/σ_t)``: the factor every old weight is multiplied by per step."""
 
@@ -104,38 +110,46 @@ class VelocityAverage(NamedTuple):
             vx.shape[1], dt_s, "exponential", time_scale_s, dtype=vx.dtype, device=vx.device
         )
         w = w * valid  # (P, T-1)
-        speed = torch.hypot(vx, vy)
-        sums = torch.stack([w.sum(1), (w * speed).sum(1), (w * vx).sum(1), (w * vy).sum(1)], -1)
-        return cls(sums, math.exp(-dt_s / time_scale_s))
+        velocity = torch.stack([(w * vx).sum(1), (w * vy).sum(1)], -1)
+        speed = (w * torch.hypot(vx, vy)).sum(1)
+        return cls(w.sum(1), speed, velocity, math.exp(-dt_s / time_scale_s))
 
     def repeat_interleave(self, repeats: int) -> VelocityAverage:
         """Each row repeated ``repeats`` times in place (pedestrians → rollouts)."""
-        return VelocityAverage(self.sums.repeat_interleave(repeats, 0), self.decay)
-
-    def push(self, speed_mps: Tensor, heading_rad: Tensor) -> VelocityAverage:
-        """The average after one more step with velocity ``(speed_mps, heading_rad)`` ``(B,)``."""
-        new = torch.stack(
-            [
-                torch.ones_like(speed_mps),
-                speed_mps,
-                speed_mps * torch.cos(heading_rad),
-                speed_mps * torch.sin(heading_rad),
-            ],
-            -1,
+        return VelocityAverage(
+            self.weight.repeat_interleave(repeats, 0),
+            self.speed_sum.repeat_interleave(repeats, 0),
+            self.velocity_sum.repeat_interleave(repeats, 0),
+            self.decay,
         )
-        return VelocityAverage(self.sums * self.decay + new, self.decay)
+
+    def push(self, speed_mps: Tensor, velocity_mps: Tensor) -> VelocityAverage:
+        """The average after one more step of speed ``(B,)`` and velocity ``(B, 2)``."""
+        d = self.decay
+        return VelocityAverage(
+            self.weight * d + 1.0,
+            self.speed_sum * d + speed_mps,
+            self.velocity_sum * d + velocity_mps,
+            d,
+        )
 
     def estimate(self, no_history_speed_mps: float = 0.0) -> ObservedVelocity:
         """The current observed velocity ``(B,)``."""
-        total = self.sums[:, 0]
+        total = self.weight
         has = total > 0
         speed = torch.where(
             has,
-            self.sums[:, 1] / torch.where(has, total, torch.ones_like(total)),
+            self.speed_sum / torch.where(has, total, torch.ones_like(total)),
             torch.full_like(total, no_history_speed_mps),
         )
-        heading = wrap_heading(torch.atan2(self.sums[:, 3], self.sums[:, 2]))
+        heading = wrap_heading(torch.atan2(self.velocity_sum[:, 1], self.velocity_sum[:, 0]))
         return ObservedVelocity(speed, heading, has)
+
+    def estimate_after_push(self) -> tuple[Tensor, Tensor]:
+        """Speed and (unwrapped) heading ``(B,)``, valid once a step was pushed (Σw ≥ 1)."""
+        return self.speed_sum / self.weight, torch.atan2(
+            self.velocity_sum[:, 1], self.velocity_sum[:, 0]
+        )
 
 
 def observed_velocity(

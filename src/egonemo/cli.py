@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from egonemo.errors import EgonemoError
 
 #: Subcommand modules under ``egonemo.commands``, in the order ``--help`` lists them.
-COMMANDS = ("info", "demo")
+COMMANDS = ("info", "demo", "predict")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -107,6 +107,15 @@ def floor_flops(num_roll: int, horizon: int) -> float:
     return 2.0 * num_roll * horizon * (mlp + bilinear)
 
 
+def count_ops(fn: Callable[[], object]) -> int:
+    """Top-level aten ops one call runs."""
+    from torch.profiler import ProfilerActivity, profile
+
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        fn()
+    return sum(e.count for e in prof.key_averages() if e.key.startswith("aten::"))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=300)
@@ -161,6 +170,17 @@ def main() -> None:
             f"product_with_gaussian {r_ms * 1e3:.0f} us "
             f"(x{horizon} steps = {(q_ms + c_ms + r_ms) * horizon:.3f} ms)"
         )
+
+        # Per-op overhead: what a trivial op on a (P·k,) tensor costs right now, and how many
+        # aten ops one scene runs (torch.profiler counts them).
+        x = torch.ones(num_roll, dtype=torch.float64)
+        op_us = 1e3 * median_ms(lambda: x + x, args.runs * 10)
+        for name, fld in (("MLP field", mlp_field), ("GridField", cheap)):
+            n_ops = count_ops(lambda f=fld: predict_trajectories(f, obs, dt_s, horizon, k))
+            print(
+                f"EgoNeMo-HMP on {name}: {n_ops / horizon:.0f} aten ops per step "
+                f"(a trivial op costs {op_us:.2f} us now)"
+            )
 
         flops = floor_flops(num_roll, horizon)
         a = torch.randn(num_roll, CHANNELS)

@@ -157,21 +157,17 @@ def cliff_lhmp_rollouts(
         std_a = mix.std_heading.gather(1, comp)[:, 0].to(obs.dtype)
         rho = mix.rho.gather(1, comp)[:, 0].to(obs.dtype)
         n0, n1 = noise[0, 0].to(obs.dtype), noise[1, 0].to(obs.dtype)
-        sampled = wrap_heading(mu_a + std_a * (rho * n0 + torch.sqrt((1 - rho) * (1 + rho)) * n1))
+        sampled = mu_a + std_a * (rho * n0 + torch.sqrt((1 - rho) * (1 + rho)) * n1)
         lam = torch.exp(-cfg.beta * wrap_residual(sampled - heading) ** 2)
-        blended = wrap_heading(
-            torch.atan2(
-                lam * torch.sin(sampled) + (1 - lam) * torch.sin(heading),
-                lam * torch.cos(sampled) + (1 - lam) * torch.cos(heading),
-            )
-        )
+        # The weighted circular mean of [θ_s, θ] is the angle of λ·e^{iθ_s} + (1 − λ)·e^{iθ}.
+        blended = torch.angle(torch.polar(lam, sampled) + torch.polar(1 - lam, heading))
         heading = torch.where(usable, blended, heading)
         if cfg.fallback == "stop":
             speed = torch.where(usable, obs_speed, torch.zeros_like(speed))
-        pos = pos + dt_s * torch.stack([speed * torch.cos(heading), speed * torch.sin(heading)], -1)
+        pos = pos + dt_s * torch.view_as_real(torch.polar(speed, heading))
         out_xy[:, t] = pos
         out_speed[:, t] = speed
-        out_heading[:, t] = heading
+        out_heading[:, t] = wrap_heading(heading)
         out_fallback[:, t] = ~usable
 
     if cfg.fallback == "end":

@@ -4,6 +4,7 @@ re-implementation written from the paper's equations."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -258,3 +259,32 @@ def test_nan_map_output_falls_back_instead_of_poisoning_the_rollout():
     r = rollout_hmp(field, obs, DT, 6, 2)
     np.testing.assert_allclose(r.xy.numpy(), constant_velocity(None, obs, DT, 6, 2), atol=1e-12)
     assert bool(r.fallback.all())
+
+
+@pytest.mark.parametrize(
+    "cfg",
+    [
+        HMPConfig(),
+        HMPConfig(anchor="observed", speed_source="observed"),
+        HMPConfig(anchor="previous", match_on="posterior", fallback="stop"),
+        HMPConfig(fallback="end", w_th=0.2, no_history_speed_mps=0.5),
+    ],
+    ids=["defaults", "observed", "previous-posterior-stop", "end"],
+)
+def test_numba_and_torch_backends_agree(cfg):
+    """The compiled CPU step and the torch step are the same algorithm."""
+    gen = torch.Generator().manual_seed(1)
+    raw = torch.randn(8, 8, 3, 6, generator=gen, dtype=torch.float64)
+    raw[2, 3] = math.nan  # one broken cell
+    field = GridField(SWGMM.from_raw(raw), (-4.0, -4.0), 1.0)  # walkers leave it
+    rng = np.random.default_rng(2)
+    obs = np.cumsum(rng.normal(0.0, 0.3, (9, 5, 2)), axis=1) - 1.0
+    obs[0, :-1] = np.nan  # no history
+    obs[1, :2] = np.nan
+    out = {
+        backend: rollout_hmp(field, obs, DT, 20, 3, replace(cfg, backend=backend))
+        for backend in ("numba", "torch")
+    }
+    for a, b in zip(out["numba"], out["torch"], strict=True):
+        torch.testing.assert_close(a, b, equal_nan=True, rtol=1e-9, atol=1e-9)
+    assert bool(out["numba"].fallback.any()) and not bool(out["numba"].fallback.all())

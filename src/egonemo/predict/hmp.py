@@ -19,6 +19,12 @@ steps). For step t = 1..H:
 6. ``getObservedVelocity``: ``v_obs`` re-estimated over ``T_obs ∪ T_fut`` (exponential kernel
    with σ_t; see :mod:`egonemo.predict.observed`).
 
+Two backends compute the same step (``HMPConfig.backend``): torch ops on the inputs' device,
+or, for CPU inputs, one compiled numba call per step after the map query
+(:mod:`egonemo.predict._hmp_numba`). On a CPU the torch step is ~150 tensor ops of a few hundred
+elements each, so its cost is per-op dispatch; the compiled step takes ~30 µs for 150 rollouts.
+A test checks the two against each other for every option.
+
 Decisions where the paper leaves room (each a field of :class:`HMPConfig`):
 
 - **Δt scaling of the transition Gaussian.** The parameter table gives σ_ρ² = (0.01 m/s)² and
@@ -116,6 +122,9 @@ class HMPConfig:
     """Where the map gives no usable mode: constant_velocity, stop or end (NaN from there)."""
     no_history_speed_mps: float = 0.0
     """Observed speed of a pedestrian with fewer than two finite observed positions."""
+    backend: Literal["auto", "torch", "numba"] = "auto"
+    """Where the per-step arithmetic runs: torch ops on the inputs' device, or one compiled
+    numba call per step (CPU only; ~10x fewer dispatches). ``auto``: numba for CPU inputs."""
 
 
 def reweighted_modes(
@@ -159,7 +168,102 @@ def rollout_hmp(
     """
     cfg = config or HMPConfig()
     check_common(dt_s, horizon, k, cfg.fallback)
+    if cfg.backend not in ("auto", "torch", "numba"):
+        raise ValueError(f"backend must be auto, torch or numba, got {cfg.backend!r}")
     obs = as_observed(observed_xy)
+    if cfg.backend == "numba" or (cfg.backend == "auto" and obs.device.type == "cpu"):
+        xy, speed, heading, fallback = _rollout_numba(field, obs, dt_s, horizon, k, cfg)
+    else:
+        xy, speed, heading, fallback = _rollout_torch(field, obs, dt_s, horizon, k, cfg)
+    if cfg.fallback == "end":
+        # A rollout ends at its first step without a mode: that position is still its last.
+        gone = torch.cumsum(fallback.long(), dim=1) > 0
+        gone = torch.cat([torch.zeros_like(gone[:, :1]), gone[:, :-1]], dim=1)
+        xy = torch.where(gone[..., None], torch.nan, xy)
+    num_ped = obs.shape[0]
+    return Rollouts(
+        xy.reshape(num_ped, k, horizon, 2),
+        speed.reshape(num_ped, k, horizon),
+        wrap_heading(heading).reshape(num_ped, k, horizon),
+        fallback.reshape(num_ped, k, horizon),
+    )
+
+
+def _rollout_numba(
+    field: MoDField, obs: Tensor, dt_s: float, horizon: int, k: int, cfg: HMPConfig
+) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """The rollout loop with the per-step arithmetic in one compiled call (CPU)."""
+    from egonemo.predict._hmp_numba import ANCHORS, FALLBACKS, hmp_step
+
+    num_ped = obs.shape[0]
+    num_roll = num_ped * k
+    avg = VelocityAverage.from_history(obs, dt_s, cfg.sigma_t_s).repeat_interleave(k)
+    v_obs = avg.estimate(cfg.no_history_speed_mps)
+    speed, heading = _f64(v_obs.speed_mps), _f64(v_obs.heading_rad)
+    obs_speed, obs_heading = speed.copy(), heading.copy()
+    sums = np.column_stack([_f64(avg.weight), _f64(avg.speed_sum), _f64(avg.velocity_sum)])
+    pos = _f64(obs[:, -1].repeat_interleave(k, 0))
+    pos += dt_s * speed[:, None] * np.column_stack([np.cos(heading), np.sin(heading)])
+    mode_v = np.zeros((num_roll, 2))
+    assigned = np.zeros(num_roll, dtype=bool)
+    rank = np.tile(np.arange(k), num_ped)
+    out_xy = np.empty((num_roll, horizon, 2))
+    out_speed = np.empty((num_roll, horizon))
+    out_heading = np.empty((num_roll, horizon))
+    out_fallback = np.empty((num_roll, horizon), dtype=bool)
+    for t in range(horizon):
+        query_xy = torch.as_tensor(pos.copy(), dtype=obs.dtype)
+        prior = field.query(query_xy)
+        support = field_support(field, query_xy).numpy()
+        hmp_step(
+            t,
+            _f64(prior.log_weights),
+            _f64(prior.mean_speed),
+            _f64(prior.mean_heading),
+            _f64(prior.std_speed),
+            _f64(prior.std_heading),
+            _f64(prior.rho),
+            support,
+            pos,
+            speed,
+            heading,
+            obs_speed,
+            obs_heading,
+            mode_v,
+            assigned,
+            rank,
+            sums,
+            out_xy,
+            out_speed,
+            out_heading,
+            out_fallback,
+            dt_s,
+            avg.decay,
+            cfg.speed_std_mps**2,
+            (cfg.heading_std_rate_rad_per_s * dt_s) ** 2,
+            cfg.w_th,
+            cfg.beta,
+            ANCHORS[cfg.anchor],
+            cfg.speed_source == "mode",
+            cfg.match_on == "prior",
+            FALLBACKS[cfg.fallback],
+        )
+    return (
+        torch.from_numpy(out_xy).to(obs.dtype),
+        torch.from_numpy(out_speed).to(obs.dtype),
+        torch.from_numpy(out_heading).to(obs.dtype),
+        torch.from_numpy(out_fallback),
+    )
+
+
+def _f64(t: Tensor) -> np.ndarray:
+    return np.ascontiguousarray(t.detach().cpu().numpy(), dtype=np.float64)
+
+
+def _rollout_torch(
+    field: MoDField, obs: Tensor, dt_s: float, horizon: int, k: int, cfg: HMPConfig
+) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """The rollout loop in torch ops on the inputs' device."""
     num_ped = obs.shape[0]
     num_roll = num_ped * k
     device, dtype = obs.device, obs.dtype
@@ -200,7 +304,9 @@ def rollout_hmp(
         if not bool(assigned.all()):
             # First usable step: rollout j takes the (j mod n)-th heaviest usable component.
             num_usable = usable.sum(-1).clamp(min=1)
-            order = torch.argsort(torch.where(usable, weights, -1.0), dim=-1, descending=True)
+            order = torch.argsort(
+                torch.where(usable, weights, -1.0), dim=-1, descending=True, stable=True
+            )
             first = order.gather(1, (rank % num_usable)[:, None])
             chosen = torch.where(assigned[:, None], chosen, first)
         m_speed = comp_speed.gather(1, chosen)[:, 0].to(dtype).clamp(min=0.0)
@@ -226,19 +332,11 @@ def rollout_hmp(
         out_heading.append(heading)
         out_fallback.append(~has_mode)
 
-    xy = torch.stack(out_xy, 1)  # (B, H, 2)
-    fallback = torch.stack(out_fallback, 1)
-
-    if cfg.fallback == "end":
-        # A rollout ends at its first step without a mode: that position is still its last.
-        gone = torch.cumsum(fallback.long(), dim=1) > 0
-        gone = torch.cat([torch.zeros_like(gone[:, :1]), gone[:, :-1]], dim=1)
-        xy = torch.where(gone[..., None], torch.nan, xy)
-    return Rollouts(
-        xy.reshape(num_ped, k, horizon, 2),
-        torch.stack(out_speed, 1).reshape(num_ped, k, horizon),
-        wrap_heading(torch.stack(out_heading, 1)).reshape(num_ped, k, horizon),
-        fallback.reshape(num_ped, k, horizon),
+    return (
+        torch.stack(out_xy, 1),
+        torch.stack(out_speed, 1),
+        torch.stack(out_heading, 1),
+        torch.stack(out_fallback, 1),
     )
 
 

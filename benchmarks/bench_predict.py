@@ -27,8 +27,9 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from egonemo.mixture import SWGMM
-from egonemo.predict import GridField, predict_trajectories
+from egonemo.predict import GridField, HMPConfig, predict_trajectories
 from egonemo.predict.baselines import cliff_lhmp, constant_velocity
+from egonemo.predict.hmp import reweighted_modes
 
 CHANNELS, GRID, CROP_HALF_M = 64, 100, 10.0
 HIDDEN = (128, 64)
@@ -131,11 +132,12 @@ def main() -> None:
     dt_s, horizon, k = 0.333, args.horizon, args.k
     obs = scene(args.pedestrians, dt_s=dt_s)
     mlp_field, cheap = MLPField(), grid_field()
+    torch_cfg = HMPConfig(backend="torch")
     num_roll = args.pedestrians * k
     print(
         f"# {platform.processor() or platform.machine()}, torch {torch.__version__}, "
         f"{torch.get_num_threads()} thread(s); P={args.pedestrians} k={k} H={horizon}; "
-        f"median of {args.runs} runs"
+        f"median of {args.runs} runs, {'wall' if args.wall else 'thread CPU'} time"
     )
 
     with torch.inference_mode():
@@ -145,6 +147,14 @@ def main() -> None:
                 lambda: predict_trajectories(mlp_field, obs, dt_s, horizon, k),
             ),
             ("EgoNeMo-HMP, GridField", lambda: predict_trajectories(cheap, obs, dt_s, horizon, k)),
+            (
+                "EgoNeMo-HMP, MLP field, torch backend",
+                lambda: predict_trajectories(mlp_field, obs, dt_s, horizon, k, torch_cfg),
+            ),
+            (
+                "EgoNeMo-HMP, GridField, torch backend",
+                lambda: predict_trajectories(cheap, obs, dt_s, horizon, k, torch_cfg),
+            ),
             (
                 "CLiFF-LHMP (k rollouts), MLP field",
                 lambda: cliff_lhmp(mlp_field, obs, dt_s, horizon, k),
@@ -158,18 +168,32 @@ def main() -> None:
         for name, fn in rows:
             print(f"{name:40s} {median_ms(fn, args.runs):8.3f} ms")
 
-        # Where the time goes: the same work piece by piece.
+        # Where the time goes: one step's pieces, for all P·k rollouts.
         pos = obs[:, -1].repeat_interleave(k, 0)
+        grid = (pos.to(torch.float32) / CROP_HALF_M).view(1, 1, -1, 2)
+        feat = F.grid_sample(mlp_field.bev, grid, mode="bilinear", align_corners=False)
+        feat = feat[0, :, 0].T
+        raw = mlp_field.mlp(feat)
         prior = mlp_field.query(pos)
         speed = torch.ones(num_roll, dtype=torch.float64)
-        q_ms = median_ms(lambda: mlp_field.query(pos), args.runs)
-        c_ms = median_ms(lambda: mlp_field.contains(pos), args.runs)
-        r_ms = median_ms(lambda: prior.product_with_gaussian(speed, speed, 1e-4, 0.0178), args.runs)
-        print(
-            f"per step: query {q_ms * 1e3:.0f} us, contains {c_ms * 1e3:.0f} us, "
-            f"product_with_gaussian {r_ms * 1e3:.0f} us "
-            f"(x{horizon} steps = {(q_ms + c_ms + r_ms) * horizon:.3f} ms)"
-        )
+        pieces = {
+            "MLP-field query": lambda: mlp_field.query(pos),
+            "  of it grid_sample": lambda: F.grid_sample(
+                mlp_field.bev, grid, mode="bilinear", align_corners=False
+            ),
+            "  of it MLP": lambda: mlp_field.mlp(feat),
+            "  of it SWGMM.from_raw": lambda: SWGMM.from_raw(raw, K_COMPONENTS),
+            "GridField query": lambda: cheap.query(pos),
+            "contains": lambda: mlp_field.contains(pos),
+            "reweighted_modes (torch step)": lambda: reweighted_modes(
+                prior, speed, speed, 1e-4, 0.0178
+            ),
+            "SWGMM.product_with_gaussian": lambda: prior.product_with_gaussian(
+                speed, speed, 1e-4, 0.0178
+            ),
+        }
+        for name, fn in pieces.items():
+            print(f"per step: {name:34s} {1e3 * median_ms(fn, args.runs):7.1f} us")
 
         # Per-op overhead: what a trivial op on a (P·k,) tensor costs right now, and how many
         # aten ops one scene runs (torch.profiler counts them).

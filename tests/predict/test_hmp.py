@@ -162,6 +162,16 @@ def test_appendix_anchor_overshoots_a_broad_mode():
     assert heading["previous"].max() < phi + 1e-6
 
 
+def test_map_mode_velocity_settles_with_the_appendix_anchor():
+    phi = 0.6
+    field = uniform_field(diag_mixture([1.0], [1.2], [phi], 0.2, 0.3))
+    obs = straight_walker(1.0, 0.0)[None]
+    cfg = HMPConfig(mode_velocity="map")
+    settled = rollout_hmp(field, obs, DT, 96, 1, cfg).heading_rad[0, 0].numpy()
+    assert settled[-1] == pytest.approx(phi, abs=0.01)
+    assert settled.max() < 2 * phi  # a damped overshoot (spectral radius √a ≈ 0.89), no runaway
+
+
 @pytest.mark.parametrize("anchor", ["observed", "previous"])
 def test_straight_walker_on_agnostic_field_is_constant_velocity(anchor):
     # Heading std 30 rad: flat in heading; the posterior mode stays at the current velocity.
@@ -268,8 +278,9 @@ def test_nan_map_output_falls_back_instead_of_poisoning_the_rollout():
         HMPConfig(anchor="observed", speed_source="observed"),
         HMPConfig(anchor="previous", match_on="posterior", fallback="stop"),
         HMPConfig(fallback="end", w_th=0.2, no_history_speed_mps=0.5),
+        HMPConfig(mode_velocity="map"),
     ],
-    ids=["defaults", "observed", "previous-posterior-stop", "end"],
+    ids=["defaults", "observed", "previous-posterior-stop", "end", "map-velocity"],
 )
 def test_numba_and_torch_backends_agree(cfg):
     """The compiled CPU step and the torch step are the same algorithm."""

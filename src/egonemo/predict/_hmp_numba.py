@@ -57,6 +57,7 @@ def hmp_step(
     anchor: int,
     speed_from_mode: bool,
     match_prior: bool,
+    velocity_from_map: bool,
     fallback: int,
 ) -> None:
     """Advance every rollout b by one step, in place (see :func:`rollout_hmp`'s loop).
@@ -129,10 +130,12 @@ def hmp_step(
 
         fell_back = not has_mode
         if has_mode:
-            m_speed = max(post_s[chosen], 0.0)
+            v_s = mu_s[b, chosen] if velocity_from_map else post_s[chosen]
+            v_a = mu_a[b, chosen] if velocity_from_map else post_a[chosen]
+            m_speed = max(v_s, 0.0)
             ref = heading[b] if anchor == 2 else obs_heading[b]
             base = obs_heading[b] if anchor == 1 else heading[b]
-            delta = _wrap_residual(post_a[chosen] - ref)
+            delta = _wrap_residual(v_a - ref)
             heading[b] = base + math.exp(-beta * delta * delta) * delta
             speed[b] = m_speed if speed_from_mode else obs_speed[b]
             s = mu_s[b, chosen] if match_prior else post_s[chosen]

@@ -9,7 +9,8 @@ steps). For step t = 1..H:
 2. ``f_motion``: ``p_M = field.query(x_t)``, the SWGMM at the new position.
 3. ``reweightDistribution``: ``p_M ← p_M · N((ρ, θ); v_{t−1}, diag(σ_ρ², σ_θ²))``, the
    closed-form posterior of :meth:`SWGMM.product_with_gaussian` (K kept, each posterior
-   component continues its prior one, weights rescaled by each component's evidence).
+   component continues its prior one, weights rescaled by each component's evidence;
+   :func:`reweighted_modes` computes only its means and weights).
 4. ``getVelocityMode``: among the posterior components whose weight exceeds ``w_th``, the one
    closest (Euclidean distance of velocity vectors, m/s) to the previous mode; its posterior
    mean is ``v_{M,t}``. At a rollout's first usable step, rollout j takes the j-th heaviest
@@ -47,6 +48,12 @@ Decisions where the paper leaves room (each a field of :class:`HMPConfig`):
   it; on a flat (agnostic) map a tiny pull grows ≈ 1.6× per step. Both are pinned by tests.
   ``anchor="observed"`` (``θ_t = θ_obs + κ(Δ)Δ``: base and difference at θ_obs) is stable,
   converging at rate ``1 − g``; ``anchor="previous"`` is CLiFF-style blending from θ_{t−1}.
+- **Mode velocity.** ``mode_velocity="posterior"`` (default) takes v_{M,t} from the
+  reweighted component, as "a posterior distribution" and its "mode velocity" read. The name
+  ``reweightDistribution`` also admits reweighting only the weights and keeping the map's
+  means (``"map"``): then the appendix anchoring is stable (linearised spectral radius
+  ``√a`` ≈ 0.89: a turn overshoots and rings down), but σ_ρ has almost no effect and a
+  chosen mode's speed is taken at once.
 - **Which mode is "closest".** ``match_on="prior"`` (default) compares the *map's*
   component means (before reweighting) with the map mean of the mode followed at t−1. The
   posterior means all move with the current velocity (the transition Gaussian is much tighter
@@ -115,6 +122,9 @@ class HMPConfig:
     """Heading update, with Δ = wrap(θ_M − ref): ``appendix`` θ_{t−1} + κ(Δ)Δ with ref θ_obs
     (the paper's equation, exactly); ``observed`` θ_obs + κ(Δ)Δ with ref θ_obs; ``previous``
     θ_{t−1} + κ(Δ)Δ with ref θ_{t−1} (CLiFF-style). See the module docstring on stability."""
+    mode_velocity: Literal["posterior", "map"] = "posterior"
+    """Velocity v_{M,t} of the selected component: its reweighted (posterior) mean, or the
+    map's own mean (reweighting then only changes which component is chosen)."""
     match_on: Literal["prior", "posterior"] = "prior"
     """Which means ``getVelocityMode`` compares with the previous mode: the map's component
     means (stable identity) or the reweighted ones (which all follow the current velocity)."""
@@ -246,6 +256,7 @@ def _rollout_numba(
             ANCHORS[cfg.anchor],
             cfg.speed_source == "mode",
             cfg.match_on == "prior",
+            cfg.mode_velocity == "map",
             FALLBACKS[cfg.fallback],
         )
     return (
@@ -309,6 +320,8 @@ def _rollout_torch(
             )
             first = order.gather(1, (rank % num_usable)[:, None])
             chosen = torch.where(assigned[:, None], chosen, first)
+        if cfg.mode_velocity == "map":
+            comp_speed, comp_heading = prior.mean_speed, prior.mean_heading
         m_speed = comp_speed.gather(1, chosen)[:, 0].to(dtype).clamp(min=0.0)
         m_heading = comp_heading.gather(1, chosen)[:, 0].to(dtype)
 

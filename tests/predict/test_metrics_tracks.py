@@ -13,7 +13,7 @@ from egonemo.predict.metrics import (
     rollout_errors,
     summarize,
 )
-from egonemo.predict.tracks import WindowConfig, make_windows
+from egonemo.predict.tracks import WindowConfig, busiest_scene, make_windows
 
 
 def test_ade_fde_by_hand():
@@ -92,3 +92,12 @@ def test_windows_split_at_gaps():
     # No window's observed or future history spans the gap.
     spans = np.concatenate([win.observed_xy, win.future_xy], 1)[..., 0]
     assert not ((np.nanmin(spans, 1) < 2) & (np.nanmax(spans, 1) > 4)).any()
+
+
+def test_busiest_scene_picks_the_time_most_windows_share():
+    t = np.concatenate([np.arange(10) / 3.0, np.arange(10) / 3.0, np.arange(4) / 3.0 + 10])
+    ids = np.array([0] * 10 + [1] * 10 + [2] * 4)
+    win, _ = make_windows(t, ids, t, np.zeros_like(t), WindowConfig(stride_steps=3))
+    picked = busiest_scene(win, max_windows=5)
+    assert len(set(win.t_now_s[picked])) == 1 and len(picked) == 2
+    assert set(win.track_id[picked]) == {0, 1}

@@ -162,3 +162,16 @@ def make_windows(
         windows_short_future=int((num_future < n_fut).sum()),
     )
     return windows, counts
+
+
+def busiest_scene(windows: Windows, max_windows: int = 8) -> np.ndarray:
+    """Indices of up to ``max_windows`` windows that end at the time most windows share.
+
+    The windows of one scene are predicted on one map, which is what a predictions plot shows.
+    Ties go to the earliest time; within the time, windows keep their order.
+    """
+    if len(windows.t_now_s) == 0:
+        return np.zeros(0, dtype=int)
+    times, counts = np.unique(windows.t_now_s, return_counts=True)
+    busiest = times[np.argmax(counts)]
+    return np.flatnonzero(windows.t_now_s == busiest)[:max_windows]

@@ -60,7 +60,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--method", dest="methods", nargs="+", choices=METHODS, help="predictors to run"
     )
     parser.add_argument("--horizons", nargs="+", type=int, metavar="T", help="horizons in steps")
-    parser.add_argument("--k", dest="method_k", type=int, help="outputs per pedestrian")
+    parser.add_argument(
+        "--k", dest="method_k", type=int, metavar="K", help="outputs per pedestrian"
+    )
     parser.add_argument("--out", type=Path, metavar="CSV", help="write the table as CSV here")
     add_config_arguments(parser)
     parser.set_defaults(run=run)

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from egonemo.errors import EgonemoError
 
 #: Subcommand modules under ``egonemo.commands``, in the order ``--help`` lists them.
-COMMANDS = ("info", "simulate", "preprocess", "estimate", "plot", "demo")
+COMMANDS = ("info", "simulate", "preprocess", "estimate", "predict", "plot", "demo")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,400 @@
+"""Deterministic EgoNeMo-HMP (the paper's Algorithm 1 and appendix A) on any MoDField.
+
+From the observed history of each pedestrian, ``k`` deterministic rollouts are made, one per
+mode of the map at the first step. All P·k rollouts advance together, one vectorised step at a
+time (one ``field.query`` of all P·k positions per step; the only Python loop is over the H
+steps). For step t = 1..H:
+
+1. ``getNewPosition``: ``x_t = x_{t−1} + v_{t−1} Δt``.
+2. ``f_motion``: ``p_M = field.query(x_t)``, the SWGMM at the new position.
+3. ``reweightDistribution``: ``p_M ← p_M · N((ρ, θ); v_{t−1}, diag(σ_ρ², σ_θ²))``, the
+   closed-form posterior of :meth:`SWGMM.product_with_gaussian` (K kept, each posterior
+   component continues its prior one, weights rescaled by each component's evidence;
+   :func:`reweighted_modes` computes only its means and weights).
+4. ``getVelocityMode``: among the posterior components whose weight exceeds ``w_th``, the one
+   closest (Euclidean distance of velocity vectors, m/s) to the previous mode; its posterior
+   mean is ``v_{M,t}``. At a rollout's first usable step, rollout j takes the j-th heaviest
+   component above ``w_th`` instead (see "Mode assignment").
+5. ``predictVelocity``: ``θ_t = θ_{t−1} + κ(Δ)·Δ`` with ``Δ = wrap(θ_{M,t} − θ_obs)`` and
+   ``κ(Δ) = exp(−β Δ²)``; the speed comes from the mode (default) or the observation.
+6. ``getObservedVelocity``: ``v_obs`` re-estimated over ``T_obs ∪ T_fut`` (exponential kernel
+   with σ_t; see :mod:`egonemo.predict.observed`).
+
+Two backends compute the same step (``HMPConfig.backend``): torch ops on the inputs' device,
+or, for CPU inputs, one compiled numba call per step after the map query
+(:mod:`egonemo.predict._hmp_numba`). On a CPU the torch step is ~150 tensor ops of a few hundred
+elements each, so its cost is per-op dispatch; the compiled step takes ~30 µs for 150 rollouts.
+A test checks the two against each other for every option.
+
+Decisions where the paper leaves room (each a field of :class:`HMPConfig`):
+
+- **Δt scaling of the transition Gaussian.** The parameter table gives σ_ρ² = (0.01 m/s)² and
+  σ_θ² = (0.4 rad/s)². σ_ρ is a speed, so it is used as is. σ_θ is an angular *rate*: the
+  heading change allowed over one step is σ_θ·Δt (0.133 rad at Δt = 0.333 s), the only reading
+  that makes the units an angle. (A random-walk reading, σ_θ·√Δt, would need rad/√s.)
+- **Speed.** ``speed_source="mode"`` (default): ρ_t is the speed of the selected posterior
+  mode. The appendix says the method "directly utilises the mode velocity", and σ_ρ only
+  matters if the posterior's speed is used; with σ_ρ = 0.01 m/s that speed moves towards the
+  map's by a fraction σ_ρ²/(σ_ρ² + σ²_speed) per step, i.e. it stays close to the current speed
+  and drifts slowly to the map's. ``"observed"`` keeps the observed speed (CLiFF-LHMP's rule).
+- **Anchoring** (``anchor="appendix"``, the default: appendix A's equation exactly,
+  ``θ_t = θ_{t−1} + κ(Δ)Δ`` with ``Δ = wrap(θ_{M,t} − θ_obs)``). The increment is measured
+  from ``θ_obs`` but added to ``θ_{t−1}``, and ``θ_{M,t}`` is the *reweighted* mode, which sits
+  a fraction ``1 − g`` of the way from the map's mode back at ``θ_{t−1}``
+  (``g = σ_θ²Δt² / (σ²_heading + σ_θ²Δt²)``). Linearised (κ ≈ 1, ``a = exp(−Δt/σ_t)``), the
+  error to a uniform flow evolves with a 2×2 matrix of determinant ``(2 − g)·a``: the update
+  is stable only where ``g > 2 − 1/a`` (0.75 at the paper's Δt and σ_t, i.e. map heading stds
+  below ≈ 0.077 rad). On broad modes it overshoots and can turn full circles before κ damps
+  it; on a flat (agnostic) map a tiny pull grows ≈ 1.6× per step. Both are pinned by tests.
+  ``anchor="observed"`` (``θ_t = θ_obs + κ(Δ)Δ``: base and difference at θ_obs) is stable,
+  converging at rate ``1 − g``; ``anchor="previous"`` is CLiFF-style blending from θ_{t−1}.
+- **Mode velocity.** ``mode_velocity="posterior"`` (default) takes v_{M,t} from the
+  reweighted component, as "a posterior distribution" and its "mode velocity" read. The name
+  ``reweightDistribution`` also admits reweighting only the weights and keeping the map's
+  means (``"map"``): then the appendix anchoring is stable (linearised spectral radius
+  ``√a`` ≈ 0.89: a turn overshoots and rings down), but σ_ρ has almost no effect and a
+  chosen mode's speed is taken at once.
+- **Which mode is "closest".** ``match_on="prior"`` (default) compares the *map's*
+  component means (before reweighting) with the map mean of the mode followed at t−1. The
+  posterior means all move with the current velocity (the transition Gaussian is much tighter
+  than the map's components), so comparing posterior means with the previous posterior mode
+  makes a rollout jump to whichever component now sits near where its own mode was one step
+  ago: on a two-way split at ±0.4 rad both rollouts swap sides after two steps
+  (``tests/predict/test_hmp.py::test_two_modes_give_two_distinct_rollouts`` fails with
+  ``match_on="posterior"``). Comparing map modes keeps the identity the paper asks for
+  ("temporal consistency") and still follows a mode that bends across the map.
+- **No usable mode** (outside ``field.contains`` or no component above ``w_th``):
+  ``fallback="constant_velocity"`` (default) keeps ``v_{t−1}``; ``"stop"`` stands still;
+  ``"end"`` ends the rollout (NaN positions from there on). The previous mode is kept, so a
+  rollout that re-enters the map continues with the closest mode to it.
+- **Mode assignment.** Components above ``w_th`` at the first usable step are ranked by
+  posterior weight; rollout j takes rank ``j mod n`` (n of them). So with K > k the k heaviest
+  start rollouts; with n < k the ranks repeat (n = 1: all rollouts follow the top mode and are
+  identical), which keeps the output shape fixed and never invents a mode.
+- **No observed velocity** (T_obs = 1 or a single finite position): speed
+  ``no_history_speed_mps`` (0: the person stays put unless the mode's speed takes over) and
+  heading 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, overload
+
+import numpy as np
+import numpy.typing as npt
+import torch
+from torch import Tensor
+
+from egonemo.field import MoDField
+from egonemo.mixture import SWGMM, wrap_heading, wrap_residual
+from egonemo.predict._rollout import (
+    Fallback,
+    Rollouts,
+    as_observed,
+    check_common,
+    field_support,
+    to_output,
+)
+from egonemo.predict.observed import VelocityAverage
+
+
+@dataclass(frozen=True)
+class HMPConfig:
+    """Parameters of the deterministic EgoNeMo-HMP (paper, appendix A, Table 4).
+
+    The step ``dt_s``, the horizon and ``k`` are arguments of :func:`predict_trajectories`.
+    """
+
+    sigma_t_s: float = 1.5
+    """Kernel time scale σ_t of ``getObservedVelocity``, seconds: weight exp(−age/σ_t)."""
+    w_th: float = 0.05
+    """Mode weight threshold: posterior components with weight ≤ w_th are never followed."""
+    beta: float = 5.0
+    """Velocity blend parameter β, rad⁻²: the heading kernel is exp(−β Δθ²)."""
+    speed_std_mps: float = 0.01
+    """σ_ρ of the transition Gaussian centred at the current velocity, m/s (used as is)."""
+    heading_std_rate_rad_per_s: float = 0.4
+    """σ_θ of the transition Gaussian, rad/s; the per-step heading std is σ_θ·Δt."""
+    speed_source: Literal["mode", "observed"] = "mode"
+    """Speed of the next step: the selected posterior mode's, or the observed (kept) speed."""
+    anchor: Literal["appendix", "observed", "previous"] = "appendix"
+    """Heading update, with Δ = wrap(θ_M − ref): ``appendix`` θ_{t−1} + κ(Δ)Δ with ref θ_obs
+    (the paper's equation, exactly); ``observed`` θ_obs + κ(Δ)Δ with ref θ_obs; ``previous``
+    θ_{t−1} + κ(Δ)Δ with ref θ_{t−1} (CLiFF-style). See the module docstring on stability."""
+    mode_velocity: Literal["posterior", "map"] = "posterior"
+    """Velocity v_{M,t} of the selected component: its reweighted (posterior) mean, or the
+    map's own mean (reweighting then only changes which component is chosen)."""
+    match_on: Literal["prior", "posterior"] = "prior"
+    """Which means ``getVelocityMode`` compares with the previous mode: the map's component
+    means (stable identity) or the reweighted ones (which all follow the current velocity)."""
+    fallback: Fallback = "constant_velocity"
+    """Where the map gives no usable mode: constant_velocity, stop or end (NaN from there)."""
+    no_history_speed_mps: float = 0.0
+    """Observed speed of a pedestrian with fewer than two finite observed positions."""
+    backend: Literal["auto", "torch", "numba"] = "auto"
+    """Where the per-step arithmetic runs: torch ops on the inputs' device, or one compiled
+    numba call per step (CPU only; ~10x fewer dispatches). ``auto``: numba for CPU inputs."""
+
+
+def reweighted_modes(
+    mix: SWGMM, speed_mps: Tensor, heading_rad: Tensor, speed_var: float, heading_var: float
+) -> tuple[Tensor, Tensor, Tensor]:
+    """Weights, mean speeds and mean headings ``(B, K)`` of ``mix · N(v; v_{t−1}, S)``.
+
+    The posterior of :meth:`SWGMM.product_with_gaussian` (nearest winding, K kept), without the
+    posterior covariances that Algorithm 1 never uses, in about half the tensor operations
+    (the rollout's cost is per-op overhead). With S = diag(speed_var, heading_var),
+    A = Σ_k + S, d = m − μ_k and u = A⁻¹d: μ'_k = m − S u and
+    log w'_k = log w_k − ½ (dᵀu + log det A) + const. Headings are not wrapped.
+    """
+    m_s = speed_mps.to(mix.dtype)[:, None]
+    m_a = heading_rad.to(mix.dtype)[:, None]
+    std_s, std_a = mix.std_speed, mix.std_heading
+    cov = mix.rho * std_s * std_a
+    a11 = std_s * std_s + speed_var
+    a22 = std_a * std_a + heading_var
+    det = a11 * a22 - cov * cov
+    d_s = m_s - mix.mean_speed
+    d_a = wrap_residual(m_a - mix.mean_heading)
+    u1 = (a22 * d_s - cov * d_a) / det
+    u2 = (a11 * d_a - cov * d_s) / det
+    logit = mix.log_weights - 0.5 * (d_s * u1 + d_a * u2 + torch.log(det))
+    return torch.softmax(logit, -1), m_s - speed_var * u1, m_a - heading_var * u2
+
+
+def rollout_hmp(
+    field: MoDField,
+    observed_xy: npt.ArrayLike | Tensor,
+    dt_s: float = 0.333,
+    horizon: int = 12,
+    k: int = 3,
+    config: HMPConfig | None = None,
+) -> Rollouts:
+    """Algorithm 1 for NaN-padded histories ``(P, T_obs, 2)``; the full record of the rollouts.
+
+    See the module docstring for the steps and the decisions; :func:`predict_trajectories` is
+    the same returning positions only.
+    """
+    cfg = config or HMPConfig()
+    check_common(dt_s, horizon, k, cfg.fallback)
+    if cfg.backend not in ("auto", "torch", "numba"):
+        raise ValueError(f"backend must be auto, torch or numba, got {cfg.backend!r}")
+    obs = as_observed(observed_xy)
+    if cfg.backend == "numba" or (cfg.backend == "auto" and obs.device.type == "cpu"):
+        xy, speed, heading, fallback = _rollout_numba(field, obs, dt_s, horizon, k, cfg)
+    else:
+        xy, speed, heading, fallback = _rollout_torch(field, obs, dt_s, horizon, k, cfg)
+    if cfg.fallback == "end":
+        # A rollout ends at its first step without a mode: that position is still its last.
+        gone = torch.cumsum(fallback.long(), dim=1) > 0
+        gone = torch.cat([torch.zeros_like(gone[:, :1]), gone[:, :-1]], dim=1)
+        xy = torch.where(gone[..., None], torch.nan, xy)
+    num_ped = obs.shape[0]
+    return Rollouts(
+        xy.reshape(num_ped, k, horizon, 2),
+        speed.reshape(num_ped, k, horizon),
+        wrap_heading(heading).reshape(num_ped, k, horizon),
+        fallback.reshape(num_ped, k, horizon),
+    )
+
+
+def _rollout_numba(
+    field: MoDField, obs: Tensor, dt_s: float, horizon: int, k: int, cfg: HMPConfig
+) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """The rollout loop with the per-step arithmetic in one compiled call (CPU)."""
+    from egonemo.predict._hmp_numba import ANCHORS, FALLBACKS, hmp_step
+
+    num_ped = obs.shape[0]
+    num_roll = num_ped * k
+    avg = VelocityAverage.from_history(obs, dt_s, cfg.sigma_t_s).repeat_interleave(k)
+    v_obs = avg.estimate(cfg.no_history_speed_mps)
+    speed, heading = _f64(v_obs.speed_mps), _f64(v_obs.heading_rad)
+    obs_speed, obs_heading = speed.copy(), heading.copy()
+    sums = np.column_stack([_f64(avg.weight), _f64(avg.speed_sum), _f64(avg.velocity_sum)])
+    pos = _f64(obs[:, -1].repeat_interleave(k, 0))
+    pos += dt_s * speed[:, None] * np.column_stack([np.cos(heading), np.sin(heading)])
+    mode_v = np.zeros((num_roll, 2))
+    assigned = np.zeros(num_roll, dtype=bool)
+    rank = np.tile(np.arange(k), num_ped)
+    out_xy = np.empty((num_roll, horizon, 2))
+    out_speed = np.empty((num_roll, horizon))
+    out_heading = np.empty((num_roll, horizon))
+    out_fallback = np.empty((num_roll, horizon), dtype=bool)
+    for t in range(horizon):
+        query_xy = torch.as_tensor(pos.copy(), dtype=obs.dtype)
+        prior = field.query(query_xy)
+        support = field_support(field, query_xy).numpy()
+        hmp_step(
+            t,
+            _f64(prior.log_weights),
+            _f64(prior.mean_speed),
+            _f64(prior.mean_heading),
+            _f64(prior.std_speed),
+            _f64(prior.std_heading),
+            _f64(prior.rho),
+            support,
+            pos,
+            speed,
+            heading,
+            obs_speed,
+            obs_heading,
+            mode_v,
+            assigned,
+            rank,
+            sums,
+            out_xy,
+            out_speed,
+            out_heading,
+            out_fallback,
+            dt_s,
+            avg.decay,
+            cfg.speed_std_mps**2,
+            (cfg.heading_std_rate_rad_per_s * dt_s) ** 2,
+            cfg.w_th,
+            cfg.beta,
+            ANCHORS[cfg.anchor],
+            cfg.speed_source == "mode",
+            cfg.match_on == "prior",
+            cfg.mode_velocity == "map",
+            FALLBACKS[cfg.fallback],
+        )
+    return (
+        torch.from_numpy(out_xy).to(obs.dtype),
+        torch.from_numpy(out_speed).to(obs.dtype),
+        torch.from_numpy(out_heading).to(obs.dtype),
+        torch.from_numpy(out_fallback),
+    )
+
+
+def _f64(t: Tensor) -> np.ndarray:
+    return np.ascontiguousarray(t.detach().cpu().numpy(), dtype=np.float64)
+
+
+def _rollout_torch(
+    field: MoDField, obs: Tensor, dt_s: float, horizon: int, k: int, cfg: HMPConfig
+) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """The rollout loop in torch ops on the inputs' device."""
+    num_ped = obs.shape[0]
+    num_roll = num_ped * k
+    device, dtype = obs.device, obs.dtype
+    speed_var = cfg.speed_std_mps**2
+    heading_var = (cfg.heading_std_rate_rad_per_s * dt_s) ** 2
+
+    avg = VelocityAverage.from_history(obs, dt_s, cfg.sigma_t_s).repeat_interleave(k)
+    v_obs = avg.estimate(cfg.no_history_speed_mps)
+    obs_speed, obs_heading = v_obs.speed_mps, v_obs.heading_rad  # v_obs, (B,)
+    pos = obs[:, -1].repeat_interleave(k, 0)  # (B, 2), rollout b = p·k + j
+    speed, heading = obs_speed, obs_heading  # v_{t−1}; headings unwrapped inside the loop
+    zeros = torch.zeros(num_roll, dtype=dtype, device=device)
+    mode_v = torch.complex(zeros, zeros)  # v_{M,t−1} (map means) as v_x + i·v_y
+    assigned = torch.zeros(num_roll, dtype=torch.bool, device=device)
+    rank = torch.arange(k, device=device).repeat(num_ped)  # j of each rollout
+    out_xy, out_speed, out_heading, out_fallback = [], [], [], []
+
+    # Velocities are complex numbers ρ·e^{iθ} (torch.polar): one op instead of cos, sin,
+    # multiply and stack, because the rollout's cost is per-op overhead, not arithmetic.
+    velocity = torch.view_as_real(torch.polar(speed, heading))  # (B, 2)
+    for _ in range(horizon):
+        pos = pos + dt_s * velocity
+        prior = field.query(pos)
+        weights, comp_speed, comp_heading = reweighted_modes(
+            prior, speed, heading, speed_var, heading_var
+        )  # (B, K) each
+        # A NaN anywhere in a component makes its whole row's weights NaN: not usable.
+        usable = (weights > cfg.w_th) & field_support(field, pos)[:, None]
+        has_mode = usable.any(-1)  # (B,)
+
+        # The usable component closest to the previous mode, in velocity space.
+        if cfg.match_on == "prior":
+            comp_v = torch.polar(prior.mean_speed, prior.mean_heading)
+        else:
+            comp_v = torch.polar(comp_speed, comp_heading)
+        dist = (comp_v - mode_v[:, None]).abs()
+        chosen = torch.where(usable, dist, torch.inf).argmin(-1, keepdim=True)  # (B, 1)
+        if not bool(assigned.all()):
+            # First usable step: rollout j takes the (j mod n)-th heaviest usable component.
+            num_usable = usable.sum(-1).clamp(min=1)
+            order = torch.argsort(
+                torch.where(usable, weights, -1.0), dim=-1, descending=True, stable=True
+            )
+            first = order.gather(1, (rank % num_usable)[:, None])
+            chosen = torch.where(assigned[:, None], chosen, first)
+        if cfg.mode_velocity == "map":
+            comp_speed, comp_heading = prior.mean_speed, prior.mean_heading
+        m_speed = comp_speed.gather(1, chosen)[:, 0].to(dtype).clamp(min=0.0)
+        m_heading = comp_heading.gather(1, chosen)[:, 0].to(dtype)
+
+        theta_ref = heading if cfg.anchor == "previous" else obs_heading
+        theta_base = obs_heading if cfg.anchor == "observed" else heading
+        delta = wrap_residual(m_heading - theta_ref)
+        new_heading = theta_base + torch.exp(-cfg.beta * delta * delta) * delta
+        new_speed = m_speed if cfg.speed_source == "mode" else obs_speed
+
+        fb_speed = torch.zeros_like(speed) if cfg.fallback == "stop" else speed
+        speed = torch.where(has_mode, new_speed, fb_speed)
+        heading = torch.where(has_mode, new_heading, heading)
+        mode_v = torch.where(has_mode, comp_v.gather(1, chosen)[:, 0].to(mode_v.dtype), mode_v)
+        assigned |= has_mode
+        velocity = torch.view_as_real(torch.polar(speed, heading))
+        avg = avg.push(speed, velocity)
+        obs_speed, obs_heading = avg.estimate_after_push()
+
+        out_xy.append(pos)
+        out_speed.append(speed)
+        out_heading.append(heading)
+        out_fallback.append(~has_mode)
+
+    return (
+        torch.stack(out_xy, 1),
+        torch.stack(out_speed, 1),
+        torch.stack(out_heading, 1),
+        torch.stack(out_fallback, 1),
+    )
+
+
+@overload
+def predict_trajectories(
+    field: MoDField,
+    observed_xy: Tensor,
+    dt_s: float = ...,
+    horizon: int = ...,
+    k: int = ...,
+    config: HMPConfig | None = ...,
+) -> Tensor: ...
+@overload
+def predict_trajectories(
+    field: MoDField,
+    observed_xy: npt.ArrayLike,
+    dt_s: float = ...,
+    horizon: int = ...,
+    k: int = ...,
+    config: HMPConfig | None = ...,
+) -> np.ndarray: ...
+def predict_trajectories(
+    field: MoDField,
+    observed_xy: npt.ArrayLike | Tensor,
+    dt_s: float = 0.333,
+    horizon: int = 12,
+    k: int = 3,
+    config: HMPConfig | None = None,
+) -> np.ndarray | Tensor:
+    """Deterministic EgoNeMo-HMP: ``k`` rollouts per pedestrian, one from each map mode.
+
+    Args:
+        field: any MoDField (EgoNeMo's estimate, a CLiFF-map, a :class:`GridField`), in the
+            frame of ``observed_xy``.
+        observed_xy: ``(P, T_obs, 2)`` observed positions every ``dt_s``, oldest first; the
+            last is the current position and must be finite, missing leading steps are NaN.
+        dt_s: the time step of the history and of the prediction, seconds.
+        horizon: H, the number of predicted steps.
+        k: rollouts per pedestrian.
+        config: the algorithm's parameters (defaults: the paper's Table 4).
+
+    Returns:
+        ``(P, k, H, 2)`` predicted positions at steps 1..H; a tensor for a tensor input,
+        else a float64 numpy array. Rollout 0 starts from the heaviest mode.
+    """
+    with torch.inference_mode():
+        result = rollout_hmp(field, observed_xy, dt_s, horizon, k, config).xy
+    return to_output(result, observed_xy)

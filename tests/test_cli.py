@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import re
 import subprocess
 import sys
@@ -59,7 +60,10 @@ def test_smoke_demo_fit_beats_the_reference(capsys: pytest.CaptureFixture[str]) 
 
 
 def test_cli_start_up_does_not_import_torch() -> None:
-    code = "import sys, egonemo.cli; egonemo.cli.build_parser(); print('torch' in sys.modules)"
+    code = (
+        "import sys, egonemo.cli as c; c.build_parser(''); c.build_parser('info');"
+        "print('torch' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
@@ -71,3 +75,10 @@ def test_public_api_resolves_lazily() -> None:
         assert getattr(egonemo, name) is not None, name
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         egonemo.nope  # noqa: B018
+
+
+def test_command_help_matches_the_table() -> None:
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    helps = {action.dest: action.help for action in sub._choices_actions}
+    assert helps == cli.COMMANDS

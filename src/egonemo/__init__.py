@@ -22,6 +22,8 @@ if TYPE_CHECKING:
     from egonemo.field import MoDField
     from egonemo.mixture import SWGMM, Modes
     from egonemo.model.estimator import MoDEstimator
+    from egonemo.predict import predict_trajectories
+    from egonemo.predict.baselines import cliff_lhmp, constant_velocity
 
 try:
     __version__ = version("egonemo")
@@ -37,6 +39,9 @@ _LAZY = {
     "load_sequence": "egonemo.data.jrdb",
     "load_sit_sequence": "egonemo.data.sit",
     "load_trajectory_csv": "egonemo.data.trajectories",
+    "predict_trajectories": "egonemo.predict",
+    "cliff_lhmp": "egonemo.predict.baselines",
+    "constant_velocity": "egonemo.predict.baselines",
 }
 
 __all__ = [
@@ -48,11 +53,14 @@ __all__ = [
     "MoDField",
     "Modes",
     "__version__",
+    "cliff_lhmp",
+    "constant_velocity",
     "load_cliff_map",
     "load_config",
     "load_sequence",
     "load_sit_sequence",
     "load_trajectory_csv",
+    "predict_trajectories",
 ]
 
 

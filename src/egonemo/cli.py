@@ -13,20 +13,23 @@ from collections.abc import Sequence
 
 from egonemo.errors import EgonemoError
 
-#: Subcommand modules under ``egonemo.commands``, in the order ``--help`` lists them.
-COMMANDS = (
-    "info",
-    "simulate",
-    "preprocess",
-    "train",
-    "evaluate",
-    "estimate",
-    "plot",
-    "demo",
-)
+#: Subcommands: module under ``egonemo.commands`` → one-line help, in the order of ``--help``.
+#: Only the invoked command's module is imported, so ``egonemo --help`` stays fast.
+COMMANDS = {
+    "info": "show versions, devices and data/cache folders",
+    "simulate": "write a synthetic dataset (layouts, crowds, LiDAR) in JRDB format",
+    "preprocess": "turn JRDB/SiT sequences into cached training records",
+    "train": "train a model (a preset of the paper) with Lightning",
+    "evaluate": "the paper's NLLs of checkpoints on test splits",
+    "estimate": "predict the map of dynamics of one LiDAR scan",
+    "predict": "predict trajectories on a map of dynamics and report ADE/FDE",
+    "plot": "draw pictures of datasets and results",
+    "demo": "run the main job end to end and report what it did",
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The CLI parser; only ``command``'s module is imported (all of them when None)."""
     from egonemo import __version__
 
     parser = argparse.ArgumentParser(
@@ -35,15 +38,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"egonemo {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name in COMMANDS:
-        importlib.import_module(f"egonemo.commands.{name}").register(sub)
+    for name, help_text in COMMANDS.items():
+        if command is None or name == command:
+            importlib.import_module(f"egonemo.commands.{name}").register(sub)
+        else:
+            sub.add_parser(name, help=help_text, add_help=False)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``egonemo`` console script; returns the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    command = next((w for w in words if not w.startswith("-")), "")
+    parser = build_parser(command if command in COMMANDS else "")
+    args = parser.parse_args(words)
     try:
         status = args.run(args)
     except EgonemoError as err:

@@ -121,7 +121,7 @@ def test_matches_scalar_reference_two_modes(rank):
     )
     field = uniform_field(mix)
     walkers = [straight_walker(1.1, 0.1, start=(1.0, -2.0)), straight_walker(0.8, 6.1)]
-    cfg = HMPConfig()
+    cfg = HMPConfig(anchor="appendix")  # the reference implements the literal equation
     pred = predict_trajectories(field, np.stack(walkers), dt_s=DT, horizon=24, k=2, config=cfg)
     for p, obs in enumerate(walkers):
         ref = reference_hmp(obs.tolist(), comps, DT, 24, rank, cfg)
@@ -136,7 +136,9 @@ def test_two_modes_give_two_distinct_rollouts():
     assert pred[0, 1, -1, 1] < -0.3  # the other mode, right
     assert np.linalg.norm(pred[0, 0, -1] - pred[0, 1, -1]) > 0.6
     # Matching reweighted means instead swaps the rollouts' modes (see the hmp docstring).
-    swapped = predict_trajectories(field, obs, DT, 12, 2, HMPConfig(match_on="posterior"))
+    swapped = predict_trajectories(
+        field, obs, DT, 12, 2, HMPConfig(match_on="posterior", anchor="appendix")
+    )
     assert swapped[0, 0, -1, 1] < 0.3
 
 
@@ -187,7 +189,8 @@ def test_appendix_anchor_amplifies_a_small_turn_on_an_agnostic_field():
     (a = exp(−Δt/σ_t) = 0.80), so a 2e-5 rad pull grows ~1.6x per step instead of dying out."""
     field = uniform_field(diag_mixture([1.0], [1.0], [2.0], 5.0, 30.0))
     obs = straight_walker(1.0, 0.7)[None]
-    heading = rollout_hmp(field, obs, DT, 24, 1).heading_rad[0, 0].numpy()
+    cfg = HMPConfig(anchor="appendix")
+    heading = rollout_hmp(field, obs, DT, 24, 1, config=cfg).heading_rad[0, 0].numpy()
     drift = np.abs(heading - 0.7)
     assert drift[4] < 1e-3 and drift[-1] > 0.1
     assert drift[12] / drift[8] > 1.4**4

@@ -37,7 +37,7 @@ Decisions where the paper leaves room (each a field of :class:`HMPConfig`):
   matters if the posterior's speed is used; with σ_ρ = 0.01 m/s that speed moves towards the
   map's by a fraction σ_ρ²/(σ_ρ² + σ²_speed) per step, i.e. it stays close to the current speed
   and drifts slowly to the map's. ``"observed"`` keeps the observed speed (CLiFF-LHMP's rule).
-- **Anchoring** (``anchor="appendix"``, the default: appendix A's equation exactly,
+- **Anchoring** (``anchor="appendix"``: appendix A's equation read literally,
   ``θ_t = θ_{t−1} + κ(Δ)Δ`` with ``Δ = wrap(θ_{M,t} − θ_obs)``). The increment is measured
   from ``θ_obs`` but added to ``θ_{t−1}``, and ``θ_{M,t}`` is the *reweighted* mode, which sits
   a fraction ``1 − g`` of the way from the map's mode back at ``θ_{t−1}``
@@ -46,7 +46,8 @@ Decisions where the paper leaves room (each a field of :class:`HMPConfig`):
   is stable only where ``g > 2 − 1/a`` (0.75 at the paper's Δt and σ_t, i.e. map heading stds
   below ≈ 0.077 rad). On broad modes it overshoots and can turn full circles before κ damps
   it; on a flat (agnostic) map a tiny pull grows ≈ 1.6× per step. Both are pinned by tests.
-  ``anchor="observed"`` (``θ_t = θ_obs + κ(Δ)Δ``: base and difference at θ_obs) is stable,
+  ``anchor="observed"`` (the default, ``θ_t = θ_obs + κ(Δ)Δ``: base and difference at θ_obs,
+  "anchoring the adjustment to the observed angle" as the appendix puts it) is stable,
   converging at rate ``1 − g``; ``anchor="previous"`` is CLiFF-style blending from θ_{t−1}.
 - **Mode velocity.** ``mode_velocity="posterior"`` (default) takes v_{M,t} from the
   reweighted component, as "a posterior distribution" and its "mode velocity" read. The name
@@ -118,9 +119,11 @@ class HMPConfig:
     """σ_θ of the transition Gaussian, rad/s; the per-step heading std is σ_θ·Δt."""
     speed_source: Literal["mode", "observed"] = "mode"
     """Speed of the next step: the selected posterior mode's, or the observed (kept) speed."""
-    anchor: Literal["appendix", "observed", "previous"] = "appendix"
-    """Heading update, with Δ = wrap(θ_M − ref): ``appendix`` θ_{t−1} + κ(Δ)Δ with ref θ_obs
-    (the paper's equation, exactly); ``observed`` θ_obs + κ(Δ)Δ with ref θ_obs; ``previous``
+    anchor: Literal["appendix", "observed", "previous"] = "observed"
+    """Heading update, with Δ = wrap(θ_M − ref): ``observed`` θ_obs + κ(Δ)Δ with ref θ_obs
+    (the default: the adjustment anchored to the observed angle, as the appendix says, and
+    stable); ``appendix`` θ_{t−1} + κ(Δ)Δ with ref θ_obs (the appendix's equation read
+    literally, which diverges on broad modes and drifts on flat maps); ``previous``
     θ_{t−1} + κ(Δ)Δ with ref θ_{t−1} (CLiFF-style). See the module docstring on stability."""
     mode_velocity: Literal["posterior", "map"] = "posterior"
     """Velocity v_{M,t} of the selected component: its reweighted (posterior) mean, or the

@@ -6,8 +6,10 @@ horizon are printed as a table and written as CSV (``--out``). Where the maps co
 
 - ``--cliff-map FILE`` with ``--tracks FILE.csv``: one CLiFF-map CSV for every window, and
   tracks as CSV with a header ``t_s,track_id,x,y`` in the map's frame;
-- ``--checkpoint C --data D --split S``: EgoNeMo's estimate from the scan at each window's last
-  observed step, on the test sequences' tracks (needs the model and dataset issues; not wired).
+- ``--checkpoint C --data D --split S``: EgoNeMo's estimate from the scan nearest to each
+  window's last observed step, on the tracks of the split's sequences (see
+  :mod:`egonemo.predict.on_dataset`); ``--cliff-map FILE --data D --split S`` predicts those
+  tracks on one CLiFF-map instead (its frame must be the sequences' world frame).
 """
 
 from __future__ import annotations
@@ -53,9 +55,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     source.add_argument(
         "--tracks", type=Path, metavar="FILE", help="tracks CSV: t_s,track_id,x,y (map frame)"
     )
-    source.add_argument("--checkpoint", type=Path, help="EgoNeMo checkpoint (not wired yet)")
-    source.add_argument("--data", type=Path, help="dataset root (not wired yet)")
-    source.add_argument("--split", help="test split, e.g. unknown (not wired yet)")
+    source.add_argument("--checkpoint", type=Path, help="EgoNeMo checkpoint (maps per scan)")
+    source.add_argument("--data", type=Path, help="dataset root (JRDB layout) with the tracks")
+    source.add_argument(
+        "--split", default="unknown", help="known, unknown (test splits) or train; default unknown"
+    )
     parser.add_argument(
         "--method", dest="methods", nargs="+", choices=METHODS, help="predictors to run"
     )
@@ -72,13 +76,13 @@ def run(args: argparse.Namespace) -> int:
     from egonemo.predict.evaluate import evaluate, format_table, write_csv
     from egonemo.predict.tracks import make_windows
 
-    if args.checkpoint is not None or args.data is not None or args.split is not None:
+    if args.data is None and (args.cliff_map is None or args.tracks is None):
         raise EgonemoError(
-            "--checkpoint/--data/--split need the model (MoDEstimator) and dataset readers, "
-            "which are not wired into `egonemo predict` yet; use --cliff-map FILE --tracks FILE"
+            "give tracks and a map: --checkpoint C --data D [--split unknown], "
+            "or --cliff-map FILE with --tracks FILE.csv or --data D"
         )
-    if args.cliff_map is None or args.tracks is None:
-        raise EgonemoError("give a map and tracks: --cliff-map FILE --tracks FILE.csv")
+    if args.checkpoint is not None and args.data is None:
+        raise EgonemoError("--checkpoint needs --data D: the scans and tracks to predict on")
     cfg = resolve_config(PredictConfig, args, flags=("methods", "horizons", "method.k"))
     for name in cfg.methods:
         if name not in METHODS:
@@ -89,6 +93,8 @@ def run(args: argparse.Namespace) -> int:
             f"{cfg.windows.future_steps}; raise it with --set windows.future_steps=N"
         )
 
+    if args.data is not None:
+        return run_on_dataset(args, cfg)
     t_s, track_id, x, y = read_tracks_csv(args.tracks)
     field_ = load_cliff_field(args.cliff_map, cfg.cliff_radius_m)
     windows, counts = make_windows(t_s, track_id, x, y, cfg.windows)
@@ -105,6 +111,43 @@ def run(args: argparse.Namespace) -> int:
         evaluate(windows, lambda _t: field_, name, cfg.horizons, dt_s, cfg.method)
         for name in cfg.methods
     ]
+    print(format_table(results))
+    if args.out is not None:
+        write_csv(args.out, results)
+        print(f"wrote {args.out}")
+    return 0
+
+
+SPLIT_NAMES = {"known": "test_known", "unknown": "test_unknown"}
+
+
+def run_on_dataset(args: argparse.Namespace, cfg: PredictConfig) -> int:
+    """``--data D --split S`` with ``--checkpoint`` (a map per scan) or ``--cliff-map``."""
+    from egonemo.predict.evaluate import format_table, write_csv
+    from egonemo.predict.on_dataset import open_split, predict_on_sequences
+
+    needs_map = any(m != "cvm" for m in cfg.methods)
+    if needs_map and args.checkpoint is None and args.cliff_map is None:
+        raise EgonemoError(f"methods {cfg.methods} need a map: --checkpoint C or --cliff-map F")
+    split = SPLIT_NAMES.get(args.split, args.split)
+    sequences = open_split(args.data, split)
+    field_of_scan = None
+    fixed = None
+    if args.checkpoint is not None:
+        from egonemo.model.estimator import MoDEstimator
+
+        field_of_scan = MoDEstimator.from_checkpoint(args.checkpoint, device="auto").estimate
+    elif args.cliff_map is not None:
+        fixed = load_cliff_field(args.cliff_map, cfg.cliff_radius_m)
+    results, pooled = predict_on_sequences(
+        sequences, cfg.methods, cfg.horizons, field_of_scan, fixed, cfg.windows, cfg.method
+    )
+    tracks = sum(c.tracks for c in pooled.counts)
+    short = sum(c.tracks_too_short for c in pooled.counts)
+    print(
+        f"{len(sequences)} sequences of split {split}: {tracks} tracks -> "
+        f"{len(pooled.windows.track_id)} windows; {short} tracks too short for a window"
+    )
     print(format_table(results))
     if args.out is not None:
         write_csv(args.out, results)

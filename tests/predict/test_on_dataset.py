@@ -1,0 +1,107 @@
+"""Prediction on dataset sequences: windows from the labels, a map per scan, pooled scoring."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import egonemo
+from egonemo import cli
+from egonemo.mixture import SWGMM
+from egonemo.model.estimator import save_checkpoint
+from egonemo.model.network import EgoNeMo
+from egonemo.predict.evaluate import evaluate
+from egonemo.predict.on_dataset import (
+    SequenceMaps,
+    open_split,
+    predict_on_sequences,
+    sequence_windows,
+)
+from egonemo.predict.tracks import WindowConfig
+from egonemo.reference import ConstantField
+from egonemo.sim.world import SimulateConfig, simulate_dataset
+from tests.train.test_train import TINY
+
+WINDOWS = WindowConfig(future_steps=6, stride_steps=3)
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("world")
+    cfg = egonemo.load_config(
+        SimulateConfig,
+        overrides=[
+            f"out={out}", "locations=2", "sequences_per_location=1", "duration_s=10.0",
+            "families=[corridor, plaza]", "lidar.azimuth_step_deg=1.0", "crowd.max_walkers=10",
+        ],
+    )  # fmt: skip
+    simulate_dataset(cfg)
+    return out
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from egonemo.config import load_config
+    from egonemo.train.run import TrainConfig
+
+    cfg = load_config(TrainConfig, overrides=TINY).experiment
+    path = tmp_path_factory.mktemp("ckpt") / "tiny.pt"
+    save_checkpoint(path, EgoNeMo(cfg.model), cfg, seed=0, step=0)
+    return path
+
+
+def test_maps_come_from_the_nearest_scan(world: Path) -> None:
+    (seq,) = open_split(world, "test_unknown")
+    calls: list[int] = []
+    field = ConstantField(SWGMM([1.0], [1.0], [0.0], [[[0.1, 0.0], [0.0, 0.1]]]))
+
+    def field_of_scan(points: np.ndarray) -> egonemo.MoDField:
+        calls.append(len(points))
+        return field
+
+    maps = SequenceMaps(seq, field_of_scan)
+    t = seq.timestamps_s
+    assert maps.scan_index(t[1] + 0.4 * (t[2] - t[1])) == 1
+    assert maps.scan_index(t[1] + 0.6 * (t[2] - t[1])) == 2
+    first = maps(t[2])
+    np.testing.assert_allclose(first.map_T_tracks @ seq.world_T_base[2], np.eye(4), atol=1e-12)
+    maps(t[2] + 0.01)
+    assert len(calls) == 1  # cached per scan
+
+
+def test_pooled_cvm_equals_per_sequence_cvm(world: Path) -> None:
+    sequences = open_split(world, "train") + open_split(world, "test_unknown")
+    results, pooled = predict_on_sequences(sequences, ["cvm"], [3, 6], windows=WINDOWS)
+    per_seq = []
+    for seq in sequences:
+        windows, _ = sequence_windows(seq, WINDOWS)
+        field = ConstantField(SWGMM([1.0], [1.0], [0.0], [[[0.1, 0.0], [0.0, 0.1]]]))
+        per_seq.append(
+            (len(windows.track_id), evaluate(windows, lambda _t, f=field: f, "cvm", [3, 6], 1 / 3))
+        )
+    assert len(pooled.windows.track_id) == sum(n for n, _ in per_seq) > 0
+    (pooled_result,) = results
+    scored = [r.summary.num_scored[0] for _, r in per_seq]
+    expected = sum(n * r.summary.ade_min[0] for n, (_, r) in zip(scored, per_seq, strict=True) if n)
+    assert pooled_result.summary.ade_min[0] == pytest.approx(expected / sum(scored))
+
+
+def test_predict_command_with_a_checkpoint(
+    world: Path, checkpoint: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "ade.csv"
+    status = cli.main(
+        ["predict", "--checkpoint", str(checkpoint), "--data", str(world), "--split", "unknown",
+         "--method", "hmp", "cliff-lhmp", "cvm", "--horizons", "3", "6",
+         "--set", "windows.future_steps=6", "--out", str(out)]
+    )  # fmt: skip
+    printed = capsys.readouterr().out
+    assert status == 0, printed
+    assert "split test_unknown" in printed
+    lines = out.read_text().splitlines()
+    assert len(lines) == 1 + 3 * 2  # header + 3 methods x 2 horizons
+    values = [float(v) for line in lines[1:] for v in line.split(",")[3:7]]
+    assert all(math.isfinite(v) for v in values)

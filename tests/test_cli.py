@@ -10,8 +10,6 @@ import sys
 import pytest
 
 from egonemo import cli
-from egonemo.commands.demo import DemoConfig
-from egonemo.config import field_docs
 
 
 def test_help_lists_every_command(capsys: pytest.CaptureFixture[str]) -> None:
@@ -35,28 +33,12 @@ def test_console_script_info() -> None:
 
 def test_print_config_and_bad_override(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit):
-        cli.main(["demo", "--set", "steps=5", "--print-config"])
+        cli.main(["demo", "--quick", "--set", "seed=5", "--print-config"])
     out = capsys.readouterr().out
-    assert "# Adam steps of the fit." in out and "steps: 5" in out
-    assert cli.main(["demo", "--set", "stepz=5"]) == 2
-    assert "unknown key 'stepz'" in capsys.readouterr().err
-
-
-def test_every_demo_field_is_documented() -> None:
-    docs = field_docs(DemoConfig)
-    assert docs and all(docs.values())
-
-
-def test_smoke_demo_fit_beats_the_reference(capsys: pytest.CaptureFixture[str]) -> None:
-    status = cli.main(["demo", "--set", "num_samples=1500", "--set", "steps=250"])
-    out = capsys.readouterr().out
-    assert status == 0, out
-    nll = {
-        m.group(1).strip(): float(m.group(2))
-        for m in re.finditer(r"^\s+(\D+?)\s+(-?\d+\.\d+)$", out, re.M)
-    }
-    # Held-out NLL of the fit is within 0.05 nats of the true mixture's.
-    assert nll["fitted SWGMM"] < nll["true mixture"] + 0.05
+    assert "# Seed of the world, the training and the stochastic baseline." in out
+    assert "seed: 5" in out and "quick: true" in out
+    assert cli.main(["demo", "--set", "sed=5"]) == 2
+    assert "unknown key 'sed'" in capsys.readouterr().err
 
 
 def test_cli_start_up_does_not_import_torch() -> None:

@@ -67,7 +67,7 @@ def test_motion_map_arrows_follow_heading_weight_and_support() -> None:
     west = main & (xy[:, 0] > 0)
     east = main & (xy[:, 0] < 0)
     assert np.all(u[east] > 0) and np.all(u[west] < 0)
-    np.testing.assert_allclose(np.abs(u[main]), 0.35 * 1.2)  # length = scale x speed
+    np.testing.assert_allclose(np.abs(u[main]), 0.6 * 1.2)  # length = scale x speed
     assert np.all(colours[east, 0] > 0.9) and np.all(colours[west, 2] > 0.9)  # red / cyan
     np.testing.assert_allclose(colours[main, 3], 0.7)  # opacity = weight
     np.testing.assert_allclose(colours[~main, 3], 0.3)

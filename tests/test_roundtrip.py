@@ -104,3 +104,26 @@ def test_preprocess_of_the_world_gives_records(world: Path, tmp_path: Path) -> N
     rec = ds.record(0)
     assert rec.frequency.max() == pytest.approx(1.0) and rec.visibility.mean() > 0.05
     assert abs(rec.ground_z_m + load_ground_truth(world, rec.sequence).base_height_m) < 0.02
+
+
+def test_estimate_a_dataset_frame(
+    world: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from egonemo import cli
+    from egonemo.model.estimator import save_checkpoint
+    from egonemo.model.network import EgoNeMo
+    from egonemo.model.presets import preset
+
+    (sequence,) = [p.stem for p in (world / "ground_truth").glob("*.npz")]
+    cfg = preset("motion-gs-freq-pni")
+    ckpt = tmp_path / "m.pt"
+    save_checkpoint(ckpt, EgoNeMo(cfg.model), cfg, seed=0, step=0)
+    out = tmp_path / "mod.csv"
+    args = ["estimate", "--checkpoint", str(ckpt), "--data", str(world), "--seq", sequence]
+    assert cli.main([*args, "--frame", "20", "--out", str(out)]) == 0
+    rows = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert rows.shape[1] == 11 and len(rows) == 3 * 400  # K = 3 at 20 x 20 cells of 0.5 m
+    assert cli.main([*args, "--frame", "21", "--out", str(out)]) == 2
+    assert (
+        "no point cloud at frame 21; nearest frames with one: 0, 20, 40" in capsys.readouterr().err
+    )

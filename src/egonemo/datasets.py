@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 from pathlib import Path
+from typing import Any
 
 from egonemo.data.cache import MANIFEST_NAME
 from egonemo.errors import EgonemoError
@@ -58,3 +59,24 @@ def ensure_cache(
         f"{len(summary.failed)} failed, {len(summary.warnings)} warnings)"
     )
     return target
+
+
+def scan_of_frame(data: str | Path, sequence: str, frame: int) -> tuple[Any, int]:
+    """The loaded sequence and the index of its scan at dataset frame ``frame``.
+
+    Clouds may exist only every n-th frame (the synthetic world writes every 20th); a frame
+    without one is an error that names the nearest frames that have one.
+    """
+    import numpy as np
+
+    from egonemo.data.jrdb import load_sequence
+
+    seq = load_sequence(Path(data), sequence)
+    hits = np.flatnonzero(seq.frame_ids == frame)
+    if len(hits) == 0:
+        nearest = seq.frame_ids[np.argsort(np.abs(seq.frame_ids - frame))[:3]]
+        raise EgonemoError(
+            f"sequence {sequence} has no point cloud at frame {frame}; nearest frames with "
+            f"one: {', '.join(str(int(f)) for f in sorted(nearest))}"
+        )
+    return seq, int(hits[0])

@@ -121,7 +121,7 @@ def plot_motion_map(
     extent: Extent = CROP_EXTENT,
     cell_m: float = 0.5,
     min_weight: float = 0.05,
-    scale_m_per_mps: float = 0.35,
+    scale_m_per_mps: float = 0.6,
     title: str | None = "motion map",
 ) -> Axes:
     """Velocity modes of ``field`` as arrows on a ``cell_m`` grid over ``extent``."""

@@ -73,7 +73,7 @@ def test_errors_a_user_can_act_on(
     out = str(tmp_path / "x.csv")
     assert main(["estimate", "--checkpoint", str(ckpt), "--data", "d", "--seq", "s",
                  "--frame", "0", "--out", out]) == 2  # fmt: skip
-    assert "needs the dataset readers" in capsys.readouterr().err
+    assert "sequence 's' not found" in capsys.readouterr().err
     assert main(["estimate", "--checkpoint", str(ckpt), "--scan", "nope.pcd", "--out", out]) == 2
     assert "nope.pcd does not exist" in capsys.readouterr().err
     assert main(["estimate", "--checkpoint", "no.ckpt", "--scan", str(scan), "--out", out]) == 2

@@ -144,8 +144,7 @@ def test_cli_reports_missing_data(tmp_path: Path, capsys: pytest.CaptureFixture[
 
 
 def test_evaluate_scores_model_and_reference(dataset: Path, tmp_path: Path) -> None:
-    from egonemo.evaluate import EvaluateConfig, evaluate
-    from egonemo.evaluate import format_table
+    from egonemo.evaluate import EvaluateConfig, evaluate, format_table
 
     out = tmp_path / "run"
     cfg = resolve_train_config(

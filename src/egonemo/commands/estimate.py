@@ -10,13 +10,14 @@ without a frequency head) and ``motion_ratio`` 1. The npz holds the same mixture
 from __future__ import annotations
 
 import argparse
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from egonemo.commands._common import add_config_arguments, resolve_config
-from egonemo.errors import DataError, EgonemoError
+from egonemo.errors import EgonemoError
 
 CLIFF_HEADER = "x,y,theta,rho,c_tt,c_tr,c_rt,c_rr,w,motion_ratio,observation_ratio"
 
@@ -53,28 +54,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def read_pcd_base_frame(path: Path) -> np.ndarray:
-    """``(N, 4)`` float32 x, y, z, intensity from a PCD (intensity 0 if the file has none).
+    """``(N, 4)`` float32 x, y, z, intensity of a PCD whose points are in the base frame."""
+    from egonemo.data.pcd import read_pcd
 
-    A stop-gap reader: the dataset readers' loader replaces it at merge (it also handles
-    JRDB's per-sensor frames; this one expects points already in the base frame).
-    """
-    from pypcd4 import PointCloud  # type: ignore[attr-defined]
-
-    if not path.is_file():
-        raise DataError(f"scan {path} does not exist")
-    try:
-        cloud = PointCloud.from_path(path)
-    except Exception as err:  # pypcd4 raises several kinds for a bad header or body
-        raise DataError(f"scan {path} is not a readable PCD file: {err}") from err
-    fields = tuple(cloud.fields)
-    if not {"x", "y", "z"} <= set(fields):
-        raise DataError(f"scan {path} has fields {fields}; expected x, y, z (and intensity)")
-    xyz = cloud.numpy(("x", "y", "z")).astype(np.float32)
-    if "intensity" in fields:
-        intensity = cloud.numpy(("intensity",)).astype(np.float32)
-    else:
-        intensity = np.zeros((len(xyz), 1), dtype=np.float32)
-    return np.concatenate([xyz, intensity], axis=1)
+    return read_pcd(path).points
 
 
 def export_grid(region_m: float, step_m: float) -> np.ndarray:
@@ -88,18 +71,21 @@ def export_grid(region_m: float, step_m: float) -> np.ndarray:
 
 
 def run(args: argparse.Namespace) -> int:
-    from egonemo.config import config_to_yaml
+    from egonemo.config import atomic_write_bytes, config_to_yaml
     from egonemo.model.estimator import MoDEstimator
 
     cfg = resolve_config(EstimateConfig, args, flags=("device", "format"))
     if cfg.format not in ("csv", "npz"):
         raise EgonemoError(f"format must be csv or npz, got {cfg.format!r}")
     if args.data is not None:
-        raise EgonemoError(
-            "--data/--seq/--frame needs the dataset readers, which are not part of this build "
-            "yet; export the scan in the base frame as a PCD and pass --scan"
-        )
-    points = read_pcd_base_frame(Path(args.scan))
+        from egonemo.datasets import scan_of_frame
+
+        if args.seq is None or args.frame is None:
+            raise EgonemoError("--data needs --seq S and --frame F (a frame with a point cloud)")
+        seq, index = scan_of_frame(args.data, args.seq, args.frame)
+        points = seq.scan(index)
+    else:
+        points = read_pcd_base_frame(Path(args.scan))
     estimator = MoDEstimator.from_checkpoint(args.checkpoint, device=cfg.device)
     field = estimator.estimate(points)
     xy = export_grid(cfg.region_m, cfg.step_m)
@@ -107,14 +93,14 @@ def run(args: argparse.Namespace) -> int:
     has_freq = estimator.model.frequency_head is not None
     freq = field.frequency(xy) if has_freq else np.ones(len(xy))
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    buffer = io.BytesIO()
     if cfg.format == "csv":
         rows = mix.to_cliff_rows(xy, motion_ratio=1.0, observation_ratio=freq)
-        np.savetxt(out, rows, delimiter=",", header=CLIFF_HEADER, comments="", fmt="%.6g")
+        np.savetxt(buffer, rows, delimiter=",", header=CLIFF_HEADER, comments="", fmt="%.6g")
     else:
         arrays = mix.to_numpy()
         np.savez_compressed(
-            out,
+            buffer,
             xy=xy,
             weights=arrays.weights,
             mean_speed_mps=arrays.mean_speed_mps,
@@ -124,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
             frequency_map=field.frequency_map().cpu().numpy() if has_freq else np.zeros((0, 0)),
             model_config=np.array(config_to_yaml(estimator.config)),
         )
+    atomic_write_bytes(out, buffer.getvalue())
     print(
         f"wrote {out}: {len(xy)} positions x K={mix.num_components} components "
         f"({len(points)} points in, device {estimator.device})"

@@ -135,7 +135,10 @@ def resolve_device(device: str | torch.device) -> torch.device:
 
 
 def _as_points(points: npt.ArrayLike | Tensor, device: torch.device) -> Tensor:
-    cloud = torch.as_tensor(np.asarray(points) if not isinstance(points, Tensor) else points)
+    if not isinstance(points, Tensor):
+        # A copy: records are read-only memory maps, which torch cannot wrap.
+        points = np.array(points, dtype=np.float32)
+    cloud = torch.as_tensor(points)
     if cloud.ndim != 2 or cloud.shape[1] not in (3, 4):
         raise ValueError(f"points must be (N, 3) or (N, 4) in the base frame, got {cloud.shape}")
     return cloud.to(device=device, dtype=torch.float32)

@@ -1,0 +1,283 @@
+"""The main job: the whole method, end to end, on a synthetic world, written up as a report.
+
+Stages (each prints its name, elapsed time and progress bars):
+
+1. simulate a multi-location world in the JRDB format (training locations, new sequences at
+   some of them for the known-location test, and at least three held-out locations of
+   different families for the unknown-location test);
+2. preprocess it into scan records;
+3. train the paper's "Ours" (``motion-gs-freq-pni``) and the ``motion`` baseline;
+4. score both and the position-agnostic reference with the paper's NLLs on both test splits;
+5. predict trajectories on the unknown locations with EgoNeMo-HMP, CLiFF-LHMP and constant
+   velocity;
+6. write ``report.md`` and a self-contained ``report.html`` with tables, the paper's figures
+   for every unknown location, training curves, the resolved configs and the commands that
+   reproduce every number.
+
+Everything goes through the same functions as the CLI commands, with configs written to
+``<out>/configs/``, so the report's commands reproduce its numbers. Models are narrower than
+the paper's and train for few epochs so that the demo fits on a 2-core laptop; the report
+says so. A rerun reuses the world and the cache when their configs are unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from egonemo.config import config_hash, load_config, save_config
+from egonemo.errors import EgonemoError
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    """Settings of ``egonemo demo``."""
+
+    out: str = "demo_out"
+    """Folder for the world, the cache, the runs and the report."""
+    quick: bool = False
+    """A smaller world and shorter training (about 3 minutes instead of 15 on 2 cores)."""
+    seed: int = 0
+    """Seed of the world, the training and the stochastic baseline."""
+    workers: int = 2
+    """Processes for simulating and preprocessing."""
+    epochs: int | None = None
+    """Training epochs per model (default: 5 quick, 8 full)."""
+    device: str = "auto"
+    """Device for estimation: auto, cpu, cuda."""
+
+
+class DemoProfile(NamedTuple):
+    """The sizes a demo run uses."""
+
+    locations: int
+    sequences_per_location: int
+    duration_s: float
+    azimuth_step_deg: float
+    max_walkers: int
+    epochs: int
+    horizons: tuple[int, ...]
+
+
+# 10 locations cycle through the 7 families; the last three (corridor, junction, lobby) are held
+# out, each family keeping a training location. 12 hold out four (up to plaza).
+QUICK = DemoProfile(10, 2, 16.0, 0.4, 30, 5, (6, 12))
+FULL = DemoProfile(12, 3, 40.0, 0.2, 45, 8, (12, 24))
+
+#: Narrower than the paper's network (documented in the report) so training fits on a CPU.
+DEMO_MODEL = (
+    "experiment.model.pillars.channels=32",
+    "experiment.model.backbone.block_channels=[32, 64, 64]",
+    "experiment.model.backbone.block_layers=[2, 2, 2]",
+    "experiment.model.backbone.up_channels=32",
+    "experiment.model.backbone.out_channels=32",
+    "experiment.model.frequency_head.channels=[32, 32, 32]",
+    "experiment.model.pillars.bn_momentum=0.1",
+    "experiment.model.backbone.bn_momentum=0.1",
+    "experiment.optim.lr=0.002",
+)
+
+MODELS = {"ours": "motion-gs-freq-pni", "motion": "motion"}
+"""Run name → preset trained by the demo."""
+
+
+class Stage:
+    """Prints numbered stage headers with the time since the demo started."""
+
+    def __init__(self, total: int) -> None:
+        self.total, self.index, self.start = total, 0, time.perf_counter()
+
+    def __call__(self, name: str) -> None:
+        self.index += 1
+        elapsed = time.perf_counter() - self.start
+        print(f"\n=== [{self.index}/{self.total}] {name}  (t = {elapsed:.0f} s)", flush=True)
+
+    def elapsed_s(self) -> float:
+        return time.perf_counter() - self.start
+
+
+def _write_if_changed(path: Path, cfg: Any) -> bool:
+    """Save ``cfg``; True when it differs from what ``path`` held (the stage must rerun)."""
+    old = path.read_text() if path.is_file() else None
+    save_config(cfg, path)
+    return old != path.read_text()
+
+
+def simulate_world(cfg: DemoConfig, profile: DemoProfile, out: Path) -> tuple[Path, Any]:
+    """Stage 1: the synthetic world (reused when its config is unchanged)."""
+    from egonemo.sim.world import SimulateConfig, simulate_dataset
+
+    data = out / "data"
+    sim_cfg = load_config(
+        SimulateConfig,
+        overrides=[
+            f"out={data}",
+            f"locations={profile.locations}",
+            f"sequences_per_location={profile.sequences_per_location}",
+            f"duration_s={profile.duration_s}",
+            f"seed={cfg.seed}",
+            f"workers={cfg.workers}",
+            "splits.test_unknown_fraction=0.3",
+            f"lidar.azimuth_step_deg={profile.azimuth_step_deg}",
+            f"crowd.max_walkers={profile.max_walkers}",
+        ],
+    )
+    changed = _write_if_changed(out / "configs" / "simulate.yaml", sim_cfg)
+    done = data / ".egonemo-complete"
+    if not changed and done.is_file() and done.read_text() == config_hash(sim_cfg):
+        print(f"world at {data} is current; reusing it")
+        return data, sim_cfg
+    if data.exists():
+        shutil.rmtree(data)
+    from tqdm import tqdm
+
+    from egonemo.sim.world import plan_dataset
+
+    specs, _ = plan_dataset(sim_cfg)
+    with tqdm(total=len(specs), desc="simulate", unit="seq") as bar:
+        simulate_dataset(sim_cfg, progress=lambda _stats: bar.update(1))
+    done.write_text(config_hash(sim_cfg))
+    return data, sim_cfg
+
+
+def train_models(cfg: DemoConfig, profile: DemoProfile, out: Path, cache: Path) -> dict[str, Path]:
+    """Stage 3: train each preset of :data:`MODELS` (reused when config and data are current)."""
+    from egonemo.train.run import resolve_train_config, train
+
+    epochs = cfg.epochs or profile.epochs
+    checkpoints = {}
+    for name, preset_name in MODELS.items():
+        run_dir = out / "runs" / name
+        train_cfg = resolve_train_config(
+            preset_name,
+            "points",
+            None,
+            [
+                *DEMO_MODEL,
+                f"experiment.seed={cfg.seed}",
+                f"experiment.optim.epochs={epochs}",
+                f"run.data={cache}",
+                f"run.out={run_dir}",
+                "run.val_sequences=2",
+                "run.checkpoint_every_n_steps=50",
+            ],
+        )
+        config_file = out / "configs" / f"train-{name}.yaml"
+        changed = _write_if_changed(config_file, train_cfg)
+        best = run_dir / "checkpoints" / "best.ckpt"
+        if not changed and best.is_file():
+            print(f"{name}: {best} is current; reusing it")
+        else:
+            if run_dir.exists():
+                shutil.rmtree(run_dir)
+            print(f"training {name} ({preset_name}), {epochs} epochs")
+            result = train(train_cfg)
+            if result.best_checkpoint is None:
+                raise EgonemoError(f"training {name} wrote no best checkpoint")
+        checkpoints[name] = best
+    return checkpoints
+
+
+class DemoResult(NamedTuple):
+    report_html: Path
+    report_md: Path
+    nll_rows: list[Any]
+    prediction_results: list[Any]
+
+
+def run_demo(cfg: DemoConfig) -> DemoResult:
+    """All six stages; returns where the report is and the numbers in it."""
+    import torch
+
+    from egonemo.datasets import ensure_cache
+    from egonemo.evaluate import EvaluateConfig, evaluate
+    from egonemo.model.estimator import MoDEstimator
+    from egonemo.predict.evaluate import MethodConfig
+    from egonemo.predict.on_dataset import open_split, predict_on_sequences
+    from egonemo.predict.tracks import WindowConfig
+
+    torch.manual_seed(cfg.seed)
+    profile = QUICK if cfg.quick else FULL
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    stage = Stage(6)
+
+    stage("simulate a synthetic world (JRDB format)")
+    data, sim_cfg = simulate_world(cfg, profile, out)
+
+    stage("preprocess into scan records")
+    cache = ensure_cache(data, out / "cache", workers=cfg.workers)
+
+    stage("train Ours (motion-gs-freq-pni) and the Motion baseline")
+    checkpoints = train_models(cfg, profile, out, cache)
+
+    stage("evaluate: the paper's NLLs on known and unknown locations")
+    eval_cfg = EvaluateConfig(
+        checkpoints=tuple(str(p) for p in checkpoints.values()),
+        names=tuple(checkpoints),
+        data=str(cache),
+        device=cfg.device,
+        seed=cfg.seed,
+    )
+    save_config(eval_cfg, out / "configs" / "evaluate.yaml")
+    nll_rows = evaluate(eval_cfg)
+
+    stage("predict trajectories on the unknown locations")
+    windows = WindowConfig(future_steps=max(profile.horizons))
+    method = MethodConfig()
+    estimator = MoDEstimator.from_checkpoint(checkpoints["ours"], device=cfg.device)
+    unknown = open_split(data, "test_unknown")
+    predictions, pooled = predict_on_sequences(
+        unknown,
+        ["hmp", "cliff-lhmp", "cvm"],
+        profile.horizons,
+        field_of_scan=estimator.estimate,
+        windows=windows,
+        method=method,
+    )
+
+    stage("write the report")
+    from egonemo.demo_report import write_report
+
+    md, page = write_report(
+        out=out,
+        cfg=cfg,
+        profile=profile,
+        sim_cfg=sim_cfg,
+        data=data,
+        cache=cache,
+        checkpoints=checkpoints,
+        nll_rows=nll_rows,
+        predictions=predictions,
+        pooled=pooled,
+        unknown=unknown,
+        elapsed_s=stage.elapsed_s(),
+    )
+    return DemoResult(page, md, nll_rows, predictions)
+
+
+def summary_lines(result: DemoResult) -> list[str]:
+    """The key numbers the demo prints at the end."""
+    lines = ["NLL (nats, lower is better; mean over scans):"]
+    splits = list(dict.fromkeys(r.split for r in result.nll_rows))
+    lines.append("  " + f"{'method':<30}" + "".join(f"{s:>16}" for s in splits))
+    for method in dict.fromkeys(r.method for r in result.nll_rows):
+        cells = []
+        for s in splits:
+            row = next((r for r in result.nll_rows if r.method == method and r.split == s), None)
+            cells.append(f"{row.nll:>16.3f}" if row is not None else f"{'':>16}")
+        lines.append("  " + f"{method:<30}" + "".join(cells))
+    lines.append("ADE / FDE (m, best of k) on unknown locations:")
+    for res in result.prediction_results:
+        s = res.summary
+        parts = [
+            f"T={h}: {s.ade_min[i]:.2f} / {s.fde_min[i]:.2f}"
+            for i, h in enumerate(s.horizons)
+            if not math.isnan(s.ade_min[i])
+        ]
+        lines.append(f"  {res.method:<12} " + "   ".join(parts))
+    return lines

@@ -1,0 +1,298 @@
+"""The demo's report: tables, the paper's figures per unknown location, configs, commands."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
+
+from egonemo import plots
+from egonemo.config import config_to_yaml
+from egonemo.data.dataset import DatasetConfig, ScanRecordDataset
+from egonemo.data.records import ScanRecord
+from egonemo.geometry import invert, transform_points, transform_vectors
+from egonemo.report import Report
+
+if TYPE_CHECKING:
+    from egonemo.data.sequence import Sequence as DataSequence
+    from egonemo.demo import DemoConfig, DemoProfile
+    from egonemo.evaluate import SplitScore
+    from egonemo.predict.evaluate import EvaluationResult
+    from egonemo.predict.on_dataset import PooledWindows
+
+
+def location_of(sequence: str) -> str:
+    """``corridor-07-2026-01-22_1`` → ``corridor-07-2026-01-22`` (JRDB's ``<location>_<k>``)."""
+    return sequence.rsplit("_", 1)[0]
+
+
+def middle_records(cache: Path, split: str) -> dict[str, ScanRecord]:
+    """For each location of ``split``, the middle scan of its first sequence."""
+    ds = ScanRecordDataset(
+        cache, DatasetConfig(splits=(split,), random_rotation=False, grid_sampling=False)
+    )
+    by_seq: dict[str, list[int]] = {}
+    for i in range(len(ds)):
+        by_seq.setdefault(ds.record(i).sequence, []).append(i)
+    chosen: dict[str, ScanRecord] = {}
+    for seq in sorted(by_seq):
+        loc = location_of(seq)
+        if loc not in chosen:
+            idx = by_seq[seq]
+            chosen[loc] = ds.record(idx[len(idx) // 2])
+    return chosen
+
+
+def ground_truth_flow(data: Path, rec: ScanRecord) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The simulator's walkers of the whole sequence, in the scan's base frame."""
+    from egonemo.sim import load_ground_truth
+
+    gt = load_ground_truth(data, rec.sequence)
+    walking = gt.tracks[gt.tracks["mode"] == 0]
+    base_T_world = invert(rec.world_T_base)
+    xy = transform_points(base_T_world, np.column_stack([walking["x"], walking["y"]]))
+    v = transform_vectors(base_T_world, np.column_stack([walking["vx"], walking["vy"]]))
+    return xy, np.hypot(v[:, 0], v[:, 1]), np.arctan2(v[:, 1], v[:, 0])
+
+
+def location_figure(rec: ScanRecord, fields: dict[str, Any], data: Path, family: str) -> Figure:
+    """The paper's picture set for one scan: inputs, truth, prediction and scores."""
+    ours = fields["ours"]
+    fig, axes = plt.subplots(2, 4, figsize=(20, 9.5))
+    plots.plot_lidar_bev(axes[0, 0], rec.points, title="LiDAR scan (height)")
+    plots.plot_visibility(axes[0, 1], rec.visibility, title="visibility mask")
+    xy, speed, heading = ground_truth_flow(data, rec)
+    plots.plot_flow(axes[0, 2], xy, speed, heading, title="true flow (simulator)")
+    plots.plot_flow(
+        axes[0, 3],
+        rec.sample_xy,
+        rec.sample_speed_mps,
+        rec.sample_heading_rad,
+        title="observed motion samples (test)",
+    )
+    plots.plot_motion_map(axes[1, 0], ours, cell_m=1.0, title="Ours: motion map")
+    plots.add_colour_wheel(axes[1, 0])
+    plots.plot_motion_map(
+        axes[1, 1], fields["motion"], cell_m=1.0, title="Motion baseline: motion map"
+    )
+    plots.plot_frequency_map(
+        axes[1, 2], ours.frequency_map().cpu().numpy(), title="Ours: frequency"
+    )
+    nll = -ours.log_prob(rec.sample_xy, rec.sample_speed_mps, rec.sample_heading_rad)
+    plots.plot_nll_map(axes[1, 3], rec.sample_xy, nll, title="Ours: NLL per 0.5 m cell")
+    fig.suptitle(f"{location_of(rec.sequence)} ({family}), never seen in training", fontsize=15)
+    fig.tight_layout()
+    return fig
+
+
+def prediction_figure(
+    estimator: Any, unknown: Sequence[DataSequence], pooled: PooledWindows, horizon: int
+) -> Figure | None:
+    """Predictions of the busiest scene of the unknown locations over its motion map."""
+    from egonemo.predict import predict_trajectories
+    from egonemo.predict.evaluate import WindowMap
+    from egonemo.predict.on_dataset import SEQUENCE_TIME_BLOCK_S
+    from egonemo.predict.plot import plot_predictions
+    from egonemo.predict.tracks import busiest_scene
+
+    windows = pooled.windows
+    idx = busiest_scene(windows, max_windows=6)
+    if len(idx) == 0:
+        return None
+    t = float(windows.t_now_s[idx[0]])
+    window_map = pooled.map_for(t)
+    block = int(t // SEQUENCE_TIME_BLOCK_S)
+    if not isinstance(window_map, WindowMap) or window_map.map_T_tracks is None:
+        return None
+    field, pose = window_map.field, window_map.map_T_tracks
+
+    def to_map(xy: np.ndarray) -> np.ndarray:
+        out = transform_points(pose, np.nan_to_num(xy, nan=0.0))
+        return np.where(np.isnan(xy), np.nan, out)
+
+    observed = to_map(windows.observed_xy[idx])
+    future = to_map(windows.future_xy[idx][:, :horizon])
+    predicted = predict_trajectories(field, observed, dt_s=1 / 3, horizon=horizon, k=3)
+    fig, ax = plt.subplots(figsize=(9, 9))
+    plot_predictions(ax, field, observed, predicted, future, extent=(-10, 10, -10, 10), cell_m=1.0)
+    ax.set_title(f"EgoNeMo-HMP on {unknown[block].name}: {len(idx)} pedestrians, {horizon} steps")
+    return fig
+
+
+def _fmt(value: float, spread: float | None = None) -> str:
+    if math.isnan(value):
+        return "–"
+    return f"{value:.2f}" if spread is None else f"{value:.2f} ({spread:.2f})"
+
+
+def write_report(
+    *,
+    out: Path,
+    cfg: DemoConfig,
+    profile: DemoProfile,
+    sim_cfg: Any,
+    data: Path,
+    cache: Path,
+    checkpoints: dict[str, Path],
+    nll_rows: list[SplitScore],
+    predictions: list[EvaluationResult],
+    pooled: PooledWindows,
+    unknown: Sequence[DataSequence],
+    elapsed_s: float,
+) -> tuple[Path, Path]:
+    """Figures, tables, configs and commands → ``report.md`` and ``report.html``."""
+    import yaml
+
+    from egonemo.model.estimator import MoDEstimator
+
+    splits = yaml.safe_load((data / "splits.yaml").read_text())
+    families: dict[str, str] = splits["locations"]
+    estimators = {
+        n: MoDEstimator.from_checkpoint(p, device=cfg.device) for n, p in checkpoints.items()
+    }
+
+    rep = Report("EgoNeMo demo: maps of pedestrian dynamics from one LiDAR scan")
+    unknown_locs = sorted({location_of(s) for s in splits["test_unknown"]})
+    train_locs = sorted({location_of(s) for s in splits["train"]})
+    kinds = ", ".join(sorted(set(families.values())))
+    rep.paragraph(
+        f"A synthetic world of {len(families)} locations ({kinds}) "
+        f"was simulated in the JRDB on-disk format and read back through the JRDB reader. Models "
+        f"were trained on {len(splits['train'])} sequences at {len(train_locs)} locations and "
+        f"tested on {len(splits['test_known'])} new sequences at training locations (known) and "
+        f"on {len(splits['test_unknown'])} sequences at {len(unknown_locs)} locations never used "
+        f"for training (unknown): "
+        + ", ".join(f"`{loc}` ({families[loc]})" for loc in unknown_locs)
+        + f". The whole run took {elapsed_s / 60:.1f} minutes"
+        + (" (`--quick`)." if cfg.quick else ".")
+    )
+    rep.paragraph(
+        "Each map is estimated from one scan alone. The networks are narrower than the paper's "
+        f"and trained for {cfg.epochs or profile.epochs} epochs so that the demo runs on a "
+        "laptop CPU; the paper's full-size presets are `egonemo train --preset ...` without the "
+        "overrides in the configs below."
+    )
+
+    rep.heading("Negative log-likelihood (the paper's protocol)")
+    rep.paragraph(
+        "Per scan, the NLL of the motion samples recorded around it is averaged within 0.5 m "
+        "cells of the central 10 m × 10 m and then over cells; the table gives the mean over "
+        'scans (standard deviation over scans in brackets). "20° var" fixes every '
+        "component's heading standard deviation at 20° and its correlation at 0. The "
+        "position-agnostic reference is one mixture fitted to all training motion."
+    )
+    split_names = list(dict.fromkeys(r.split for r in nll_rows))
+    header = ["method"] + [f"{s} {kind}" for s in split_names for kind in ("NLL", "20° var")]
+    table = []
+    for method in dict.fromkeys(r.method for r in nll_rows):
+        row = [method]
+        for s in split_names:
+            r = next((x for x in nll_rows if x.method == method and x.split == s), None)
+            row += (
+                ["–", "–"]
+                if r is None
+                else [_fmt(r.nll, r.nll_std), _fmt(r.nll_fixed_heading, r.nll_fixed_heading_std)]
+            )
+        table.append(row)
+    rep.table(header, table)
+    scans = {r.split: r.num_scans for r in nll_rows}
+    rep.paragraph("Scans scored: " + ", ".join(f"{k} {v}" for k, v in scans.items()) + ".")
+
+    rep.heading("Trajectory prediction on the unknown locations")
+    horizons = predictions[0].summary.horizons if predictions else []
+    rep.paragraph(
+        "Tracks resampled to 3 fps, up to 7 observed steps, the map estimated from the scan "
+        "nearest to the last observed step. ADE/FDE in metres; min is the best of k = 3 "
+        "outputs (for CLiFF-LHMP averaged over the 3-subsets of its 20 samples), mean averages "
+        "all outputs."
+    )
+    head = ["method"] + [f"T={h} {m}" for h in horizons for m in ("ADE min", "FDE min", "ADE mean")]
+    rows = []
+    for res in predictions:
+        summ = res.summary
+        cells = [res.method]
+        for i in range(len(horizons)):
+            cells += [
+                _fmt(float(summ.ade_min[i])),
+                _fmt(float(summ.fde_min[i])),
+                _fmt(float(summ.ade_mean[i])),
+            ]
+        rows.append(cells)
+    rep.table(head, rows)
+    counts = predictions[0].counts if predictions else None
+    total_tracks = sum(c.tracks for c in pooled.counts)
+    short = sum(c.tracks_too_short for c in pooled.counts)
+    scored = (
+        ", ".join(
+            f"T={h}: {int(predictions[0].summary.num_scored[i])}" for i, h in enumerate(horizons)
+        )
+        if predictions
+        else ""
+    )
+    rep.paragraph(
+        f"{total_tracks} tracks gave {len(pooled.windows.track_id)} windows ({short} tracks too "
+        f"short for one); windows scored per horizon: {scored}."
+        + (f" Counts: {counts}." if counts is not None else "")
+    )
+    fig = prediction_figure(estimators["ours"], unknown, pooled, max(horizons) if horizons else 12)
+    if fig is not None:
+        rep.figure(
+            fig,
+            "predictions",
+            "EgoNeMo-HMP rollouts (orange, the heaviest mode thicker) from the observed steps "
+            "(black) against the true futures (dashed blue), over the motion map of that scan.",
+        )
+        plt.close(fig)
+
+    rep.heading("The unknown locations")
+    rep.paragraph(
+        "Top: the input scan coloured by height (navy low, yellow high), its visibility mask, "
+        "the simulator's true walking flow over the whole sequence and the observed motion "
+        "samples the NLL scores. Bottom: the motion maps of Ours and of the Motion baseline "
+        "(one arrow per mode and 1 m cell; opacity = weight, length = speed, hue = heading "
+        "as on the wheel: right red, up light green, left cyan, down purple), Ours' frequency "
+        "map and its NLL per cell."
+    )
+    for loc, rec in middle_records(cache, "test_unknown").items():
+        fields = {n: e.estimate(np.asarray(rec.points)) for n, e in estimators.items()}
+        fig = location_figure(rec, fields, data, families.get(loc, "?"))
+        rep.figure(fig, f"unknown-{loc}", f"{loc} ({families.get(loc, '?')}), scan {rec.frame_id}.")
+        plt.close(fig)
+
+    rep.heading("Training")
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    plots.plot_training_curves(ax, {n: out / "runs" / n for n in checkpoints})
+    rep.figure(
+        fig,
+        "training",
+        "Training loss per step and the sanity NLL on held-out training sequences per epoch.",
+    )
+    plt.close(fig)
+
+    rep.heading("Reproduce every number")
+    cfg_dir = out / "configs"
+    commands = [
+        f"egonemo simulate --config {cfg_dir / 'simulate.yaml'}",
+        f"egonemo preprocess --data {data} --out {cache}",
+        *(f"egonemo train --config {cfg_dir / f'train-{n}.yaml'}" for n in checkpoints),
+        f"egonemo evaluate --config {cfg_dir / 'evaluate.yaml'}",
+        f"egonemo predict --checkpoint {checkpoints['ours']} --data {data} --split unknown "
+        f"--method hmp cliff-lhmp cvm --horizons {' '.join(str(h) for h in horizons)} "
+        f"--set windows.future_steps={max(horizons) if horizons else 12}",
+        f"egonemo demo --out {out}" + (" --quick" if cfg.quick else ""),
+    ]
+    rep.code("\n".join(commands))
+    rep.heading("Resolved configs")
+    for path in sorted(cfg_dir.glob("*.yaml")):
+        rep.paragraph(f"`{path.name}`")
+        rep.code(path.read_text())
+    rep.paragraph(f"Demo settings: `{config_to_yaml(cfg).strip()}`".replace("\n", ", "))
+    return rep.write(out)

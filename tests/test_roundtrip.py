@@ -127,3 +127,27 @@ def test_estimate_a_dataset_frame(
     assert (
         "no point cloud at frame 21; nearest frames with one: 0, 20, 40" in capsys.readouterr().err
     )
+
+
+@pytest.mark.parametrize(
+    "kind", ["motion-map", "frequency", "lidar", "visibility", "nll", "flow", "predictions"]
+)
+def test_plot_commands_draw_a_dataset_frame(world: Path, tmp_path: Path, kind: str) -> None:
+    import matplotlib.image
+
+    from egonemo import cli
+    from egonemo.model.estimator import save_checkpoint
+    from egonemo.model.network import EgoNeMo
+    from egonemo.model.presets import preset
+
+    (sequence,) = [p.stem for p in (world / "ground_truth").glob("*.npz")]
+    args = ["plot", kind, "--data", str(world), "--seq", sequence, "--out", str(tmp_path / "p.png")]
+    if kind != "predictions":
+        args += ["--frame", "20"]
+    if kind in ("motion-map", "frequency", "nll", "predictions"):
+        cfg = preset("motion-gs-freq-pni")
+        save_checkpoint(tmp_path / "m.pt", EgoNeMo(cfg.model), cfg, seed=0, step=0)
+        args += ["--checkpoint", str(tmp_path / "m.pt"), "--device", "cpu"]
+    assert cli.main(args) == 0
+    image = matplotlib.image.imread(tmp_path / "p.png")
+    assert image.std() > 0.05  # not blank

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 
 def _register_scene(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -58,9 +59,196 @@ def _run_scene(args: argparse.Namespace) -> int:
     return 0
 
 
+SCAN_PLOTS = {
+    "motion-map": "velocity modes as arrows (opacity = weight, length = speed, hue = heading)",
+    "frequency": "the predicted frequency score map",
+    "lidar": "the scan from above, coloured by height",
+    "visibility": "the visibility mask of the scan",
+    "nll": "per-cell NLL of the sequence's motion samples under the predicted map",
+    "flow": "the observed flow: per-cell mean velocity of the sequence's motion samples",
+}
+"""Plots of one scan: name -> help. Those needing a map take --checkpoint."""
+
+_NEEDS_MAP = {"motion-map", "frequency", "nll"}
+
+
+def _register_scan_plot(name: str, help_text: str) -> Callable[..., None]:
+    def add(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+        parser = sub.add_parser(name, help=help_text)
+        if name in _NEEDS_MAP:
+            parser.add_argument("--checkpoint", required=True, help="trained checkpoint")
+        source = parser.add_mutually_exclusive_group(required=True)
+        if name not in ("nll", "flow"):
+            source.add_argument("--scan", help="PCD scan with points in the base frame")
+        source.add_argument("--data", help="dataset root (with --seq and --frame)")
+        parser.add_argument("--seq", help="sequence name within --data")
+        parser.add_argument("--frame", type=int, help="frame with a point cloud")
+        parser.add_argument("--cell-m", type=float, default=1.0, help="arrow/cell spacing, m")
+        parser.add_argument("--device", default="auto", help="auto, cpu, cuda")
+        parser.add_argument("--out", default=f"{name}.png", help="image file to write")
+        parser.set_defaults(run=_run_scan_plot, plot=name)
+
+    return add
+
+
+def _run_scan_plot(args: argparse.Namespace) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from egonemo import plots
+    from egonemo.errors import EgonemoError
+    from egonemo.geometry import invert, transform_headings, transform_points
+
+    samples_xy = samples_speed = samples_heading = None
+    if args.data is not None:
+        from egonemo.datasets import scan_of_frame
+
+        if args.seq is None or args.frame is None:
+            raise EgonemoError("--data needs --seq S and --frame F (a frame with a point cloud)")
+        seq, i = scan_of_frame(args.data, args.seq, args.frame)
+        points = seq.scan(i)
+        s = seq.motion_samples()
+        base_T_world = invert(seq.world_T_base[i])
+        samples_xy = transform_points(base_T_world, np.column_stack([s["x"], s["y"]]))
+        samples_speed = np.asarray(s["speed_mps"])
+        samples_heading = transform_headings(base_T_world, np.asarray(s["heading_rad"]))
+        title = f"{args.seq}, frame {args.frame}"
+    else:
+        from egonemo.data.pcd import read_pcd
+
+        points = read_pcd(Path(args.scan)).points
+        title = Path(args.scan).name
+    field = None
+    if args.plot in _NEEDS_MAP:
+        from egonemo.model.estimator import MoDEstimator
+
+        field = MoDEstimator.from_checkpoint(args.checkpoint, device=args.device).estimate(points)
+    fig, ax = plt.subplots(figsize=(8, 7.5))
+    if args.plot == "motion-map":
+        assert field is not None
+        plots.plot_motion_map(ax, field, cell_m=args.cell_m, title=f"motion map: {title}")
+        plots.add_colour_wheel(ax)
+    elif args.plot == "frequency":
+        assert field is not None
+        freq = field.frequency_map().cpu().numpy()
+        plots.plot_frequency_map(ax, freq, title=f"frequency: {title}")
+    elif args.plot == "lidar":
+        plots.plot_lidar_bev(ax, points, title=f"LiDAR: {title}")
+    elif args.plot == "visibility":
+        from egonemo.data.visibility import visibility_mask
+
+        plots.plot_visibility(ax, visibility_mask(points), title=f"visibility: {title}")
+    elif args.plot == "nll":
+        assert field is not None and samples_xy is not None
+        assert samples_speed is not None and samples_heading is not None
+        nll = -field.log_prob(samples_xy, samples_speed, samples_heading)
+        plots.plot_nll_map(ax, samples_xy, nll, title=f"NLL per cell: {title}")
+    elif args.plot == "flow":
+        assert samples_xy is not None
+        assert samples_speed is not None and samples_heading is not None
+        plots.plot_flow(ax, samples_xy, samples_speed, samples_heading, cell_m=args.cell_m,
+                        title=f"observed flow: {title}")  # fmt: skip
+    _save(fig, Path(args.out))
+    return 0
+
+
+def _register_training(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    parser = sub.add_parser("training", help="training loss and sanity NLL of runs")
+    parser.add_argument("runs", nargs="+", help="run folders written by egonemo train")
+    parser.add_argument("--out", default="training.png", help="image file to write")
+    parser.set_defaults(run=_run_training)
+
+
+def _run_training(args: argparse.Namespace) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from egonemo import plots
+
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    plots.plot_training_curves(ax, {Path(r).name: Path(r) for r in args.runs})
+    _save(fig, Path(args.out))
+    return 0
+
+
+def _register_predictions(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    parser = sub.add_parser(
+        "predictions", help="predicted trajectories of a few pedestrians over the motion map"
+    )
+    parser.add_argument("--checkpoint", required=True, help="trained checkpoint")
+    parser.add_argument("--data", required=True, help="dataset root")
+    parser.add_argument("--seq", required=True, help="sequence name")
+    parser.add_argument("--horizon", type=int, default=12, help="steps of 1/3 s to predict")
+    parser.add_argument("--max-pedestrians", type=int, default=6)
+    parser.add_argument("--device", default="auto", help="auto, cpu, cuda")
+    parser.add_argument("--out", default="predictions.png", help="image file to write")
+    parser.set_defaults(run=_run_predictions)
+
+
+def _run_predictions(args: argparse.Namespace) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from egonemo.data.jrdb import load_sequence
+    from egonemo.errors import EgonemoError
+    from egonemo.geometry import transform_points
+    from egonemo.model.estimator import MoDEstimator
+    from egonemo.predict import predict_trajectories
+    from egonemo.predict.on_dataset import SequenceMaps, sequence_windows
+    from egonemo.predict.plot import plot_predictions
+    from egonemo.predict.tracks import WindowConfig, busiest_scene
+
+    seq = load_sequence(Path(args.data), args.seq)
+    windows, _ = sequence_windows(seq, WindowConfig(future_steps=args.horizon))
+    idx = busiest_scene(windows, max_windows=args.max_pedestrians)
+    if len(idx) == 0:
+        raise EgonemoError(f"sequence {args.seq}: no track is long enough for a prediction")
+    estimator = MoDEstimator.from_checkpoint(args.checkpoint, device=args.device)
+    window_map = SequenceMaps(seq, estimator.estimate)(float(windows.t_now_s[idx[0]]))
+    pose = window_map.map_T_tracks
+    assert pose is not None
+
+    def to_map(xy: np.ndarray) -> np.ndarray:
+        return np.where(np.isnan(xy), np.nan, transform_points(pose, np.nan_to_num(xy)))
+
+    observed, future = to_map(windows.observed_xy[idx]), to_map(windows.future_xy[idx])
+    predicted = predict_trajectories(window_map.field, observed, 1 / 3, args.horizon, k=3)
+    fig, ax = plt.subplots(figsize=(8, 8))
+    plot_predictions(ax, window_map.field, observed, predicted, future, extent=(-10, 10, -10, 10))
+    ax.set_title(f"EgoNeMo-HMP on {args.seq}")
+    _save(fig, Path(args.out))
+    return 0
+
+
+def _save(fig: Any, out: Path) -> None:
+    import io
+
+    import matplotlib.pyplot as plt
+
+    from egonemo.config import atomic_write_bytes
+
+    buf = io.BytesIO()
+    fig.tight_layout()
+    fig.savefig(buf, format=out.suffix.lstrip(".") or "png", dpi=150)
+    plt.close(fig)
+    atomic_write_bytes(out, buf.getvalue())
+    print(f"wrote {out}")
+
+
 #: Plot kinds: name -> function registering its sub-subcommand. Add new plots here.
 PLOTS: dict[str, Callable[[argparse._SubParsersAction[argparse.ArgumentParser]], None]] = {
     "scene": _register_scene,
+    **{name: _register_scan_plot(name, text) for name, text in SCAN_PLOTS.items()},
+    "predictions": _register_predictions,
+    "training": _register_training,
 }
 
 

@@ -25,8 +25,13 @@ from egonemo.model.batch import Batch, ScanSample, collate
 from egonemo.model.presets import EgoNeMoConfig
 
 
-def to_sample(item: ScanItem, occupancy_input: bool) -> ScanSample:
-    """A dataset item as the model's per-scan record."""
+def to_sample(item: ScanItem) -> ScanSample:
+    """A dataset item as the model's per-scan record.
+
+    The occupancy image is left out: an occupancy-input model builds it from the points, the
+    same way as at inference (the cached per-sequence image would not match what a deployed
+    robot can compute from one scan).
+    """
     motion = torch.stack(
         [
             item.sample_xy[:, 0],
@@ -41,18 +46,12 @@ def to_sample(item: ScanItem, occupancy_input: bool) -> ScanSample:
         motion=motion,
         frequency_score=item.frequency,
         visible=item.visibility,
-        occupancy=item.occupancy[None].float() if occupancy_input else None,
     )
 
 
-class ModelCollate:
-    """``collate_fn`` turning dataset items into a model :class:`Batch` (picklable for workers)."""
-
-    def __init__(self, occupancy_input: bool) -> None:
-        self.occupancy_input = occupancy_input
-
-    def __call__(self, items: Sequence[ScanItem]) -> Batch:
-        return collate([to_sample(it, self.occupancy_input) for it in items])
+def model_collate(items: Sequence[ScanItem]) -> Batch:
+    """``collate_fn`` turning dataset items into a model :class:`Batch`."""
+    return collate([to_sample(it) for it in items])
 
 
 class Loaders(NamedTuple):
@@ -102,7 +101,7 @@ def build_loaders(
     train_set: torch.utils.data.Dataset[ScanItem] = dataset
     if limit_scans is not None and limit_scans < len(dataset):
         train_set = Subset(dataset, range(limit_scans))
-    collate_fn = ModelCollate(config.model.input == "occupancy")
+    collate_fn = model_collate
     generator = torch.Generator().manual_seed(config.seed)
     # Workers are not persistent: each epoch pickles the dataset afresh, so the epoch that
     # EgoNeMoModule.on_train_epoch_start sets reaches them (new rotations and grid samples).

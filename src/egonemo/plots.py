@@ -115,6 +115,19 @@ def _frame(ax: Axes, extent: Extent, title: str | None) -> Axes:
     return ax
 
 
+def draw_mode_arrows(
+    ax: Axes,
+    field: MoDField,
+    extent: Extent,
+    cell_m: float = 0.5,
+    min_weight: float = 0.05,
+    scale_m_per_mps: float = 0.6,
+) -> None:
+    """The arrows of :func:`plot_motion_map` alone (no axes set-up), e.g. under trajectories."""
+    xy, speed, heading, weight = mode_arrows(field, extent, cell_m, min_weight)
+    _arrows(ax, xy, speed, heading, weight, scale_m_per_mps, width=0.004)
+
+
 def plot_motion_map(
     ax: Axes,
     field: MoDField,
@@ -125,8 +138,7 @@ def plot_motion_map(
     title: str | None = "motion map",
 ) -> Axes:
     """Velocity modes of ``field`` as arrows on a ``cell_m`` grid over ``extent``."""
-    xy, speed, heading, weight = mode_arrows(field, extent, cell_m, min_weight)
-    _arrows(ax, xy, speed, heading, weight, scale_m_per_mps, width=0.004)
+    draw_mode_arrows(ax, field, extent, cell_m, min_weight, scale_m_per_mps)
     ax.plot(0.0, 0.0, marker="^", color="k", ms=8, zorder=4)  # the sensor
     return _frame(ax, extent, title)
 

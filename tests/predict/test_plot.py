@@ -11,8 +11,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from egonemo.plots import mode_arrows
 from egonemo.predict import GridField, predict_trajectories
-from egonemo.predict.plot import map_arrows, plot_predictions
+from egonemo.predict.plot import plot_predictions
 
 from .helpers import DT, diag_mixture, straight_walker
 
@@ -22,13 +23,13 @@ def _field():
 
 
 def test_map_arrows_one_per_cell_and_mode_with_weight_as_opacity():
-    xy, speed, heading, weight = map_arrows(_field(), (-5, 5, -5, 5), cell_m=2.0)
+    xy, speed, heading, weight = mode_arrows(_field(), (-5, 5, -5, 5), cell_m=2.0)
     assert len(xy) == 2 * 25  # 5 x 5 cells, two modes each
     assert sorted(set(np.round(speed, 6))) == [0.5, 1.0]
     assert sorted(set(np.round(weight, 6))) == [0.3, 0.7]
     assert set(np.round(heading, 6)) == {0.0, round(math.pi, 6)}
     # Cells outside the support get no arrow.
-    assert len(map_arrows(_field(), (20, 30, 20, 30))[0]) == 0
+    assert len(mode_arrows(_field(), (20, 30, 20, 30))[0]) == 0
 
 
 def test_plot_draws_each_trajectory_and_the_map():

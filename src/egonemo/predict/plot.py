@@ -1,53 +1,21 @@
 """Predicted trajectories over the motion map: observed, true and predicted futures.
 
 :func:`plot_predictions` draws on a given Axes (the caller owns the figure): the map as one
-arrow per grid cell and mode (length ∝ speed, colour = heading on a cyclic colormap, opacity =
-weight; cells outside the map's support are left empty), then per pedestrian the observed
+arrow per grid cell and mode (length ∝ speed, colour = heading on the cyclic colormap of
+:func:`egonemo.plots.plot_motion_map`, opacity = weight; cells outside the map's support are
+left empty), then per pedestrian the observed
 history (black, dots), the true future (dashed blue) and each predicted rollout (orange; the
 first rollout, from the heaviest mode, drawn thicker).
 """
 
 from __future__ import annotations
 
-import math
-
-import matplotlib.pyplot as plt
 import numpy as np
 import numpy.typing as npt
-import torch
 from matplotlib.axes import Axes
 
 from egonemo.field import MoDField
-
-
-def map_arrows(
-    field: MoDField,
-    extent: tuple[float, float, float, float],
-    cell_m: float = 1.0,
-    min_weight: float = 0.05,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Arrows of the map's modes at the centres of ``cell_m`` cells over ``extent``.
-
-    ``extent`` is ``(x_min, x_max, y_min, y_max)``. Returns positions ``(A, 2)``, speeds,
-    headings and weights ``(A,)`` of the components heavier than ``min_weight`` at cells where
-    the field has support.
-    """
-    x0, x1, y0, y1 = extent
-    xs = np.arange(x0 + cell_m / 2, x1, cell_m)
-    ys = np.arange(y0 + cell_m / 2, y1, cell_m)
-    gx, gy = np.meshgrid(xs, ys)
-    centres = np.stack([gx.ravel(), gy.ravel()], -1)
-    inside = np.asarray(field.contains(centres), dtype=bool)
-    centres = centres[inside]
-    if len(centres) == 0:
-        empty = np.zeros(0)
-        return np.zeros((0, 2)), empty, empty, empty
-    with torch.inference_mode():
-        mix = field.query(torch.as_tensor(centres))
-    arr = mix.to_numpy()
-    keep = arr.weights > min_weight  # (M, K)
-    cell = np.broadcast_to(np.arange(len(centres))[:, None], keep.shape)[keep]
-    return centres[cell], arr.mean_speed_mps[keep], arr.mean_heading_rad[keep], arr.weights[keep]
+from egonemo.plots import draw_mode_arrows
 
 
 def plot_predictions(
@@ -95,22 +63,7 @@ def plot_predictions(
         extent = (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
 
     if field is not None:
-        xy, speed, heading, weight = map_arrows(field, extent, cell_m, min_weight)
-        colours = plt.get_cmap(cmap)(heading / (2 * math.pi))
-        colours[:, 3] = np.clip(weight, 0.0, 1.0)
-        length = arrow_scale_m_per_mps * speed
-        ax.quiver(
-            xy[:, 0],
-            xy[:, 1],
-            length * np.cos(heading),
-            length * np.sin(heading),
-            color=colours,
-            angles="xy",
-            scale_units="xy",
-            scale=1.0,
-            width=0.003,
-            zorder=1,
-        )
+        draw_mode_arrows(ax, field, extent, cell_m, min_weight, arrow_scale_m_per_mps)
 
     for p in range(obs.shape[0]):
         label = p == 0

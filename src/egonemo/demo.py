@@ -78,7 +78,7 @@ DEMO_MODEL = (
     "experiment.model.frequency_head.channels=[32, 32, 32]",
     "experiment.model.pillars.bn_momentum=0.1",
     "experiment.model.backbone.bn_momentum=0.1",
-    "experiment.optim.lr=0.002",
+    "experiment.optim.lr=0.005",
 )
 
 MODELS = {"ours": "motion-gs-freq-pni", "motion": "motion"}

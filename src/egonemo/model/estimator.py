@@ -145,7 +145,7 @@ def _as_points(points: npt.ArrayLike | Tensor, device: torch.device) -> Tensor:
 
 
 def _as_xy(xy: npt.ArrayLike | Tensor, device: torch.device) -> Tensor:
-    t = torch.as_tensor(np.asarray(xy, dtype=np.float32) if not isinstance(xy, Tensor) else xy)
+    t = torch.as_tensor(np.array(xy, dtype=np.float32) if not isinstance(xy, Tensor) else xy)
     if t.ndim != 2 or t.shape[1] != 2:
         raise ValueError(f"xy must be (M, 2) base-frame positions, got {tuple(t.shape)}")
     return t.to(device=device, dtype=torch.float32)

@@ -117,6 +117,22 @@ def count_ops(fn: Callable[[], object]) -> int:
     return sum(e.count for e in prof.key_averages() if e.key.startswith("aten::"))
 
 
+def egonemo_field(seed: int = 0) -> object:
+    """EgoNeMo's own field: the paper-size "Ours" network (random weights) on a synthetic scan."""
+    from egonemo.model.estimator import MoDEstimator
+    from egonemo.model.network import EgoNeMo
+    from egonemo.model.presets import preset
+
+    torch.manual_seed(seed)
+    cfg = preset("motion-gs-freq-pni")
+    est = MoDEstimator.from_model(EgoNeMo(cfg.model), cfg, device="cpu")
+    rng = np.random.default_rng(seed)
+    points = np.column_stack(
+        [rng.uniform(-10, 10, (20000, 2)), rng.uniform(-0.7, 2.0, 20000), np.ones(20000)]
+    ).astype(np.float32)
+    return est.estimate(points)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=300)
@@ -131,7 +147,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     dt_s, horizon, k = 0.333, args.horizon, args.k
     obs = scene(args.pedestrians, dt_s=dt_s)
-    mlp_field, cheap = MLPField(), grid_field()
+    mlp_field, cheap, lidar_field = MLPField(), grid_field(), egonemo_field()
     torch_cfg = HMPConfig(backend="torch")
     num_roll = args.pedestrians * k
     print(
@@ -142,6 +158,10 @@ def main() -> None:
 
     with torch.inference_mode():
         rows = [
+            (
+                "EgoNeMo-HMP, EgoNeMo's LidarMoDField",
+                lambda: predict_trajectories(lidar_field, obs, dt_s, horizon, k),  # type: ignore[arg-type]
+            ),
             (
                 "EgoNeMo-HMP, MLP stand-in field",
                 lambda: predict_trajectories(mlp_field, obs, dt_s, horizon, k),
@@ -177,6 +197,7 @@ def main() -> None:
         prior = mlp_field.query(pos)
         speed = torch.ones(num_roll, dtype=torch.float64)
         pieces = {
+            "LidarMoDField query (numpy head)": lambda: lidar_field.query(pos),  # type: ignore[attr-defined]
             "MLP-field query": lambda: mlp_field.query(pos),
             "  of it grid_sample": lambda: F.grid_sample(
                 mlp_field.bev, grid, mode="bilinear", align_corners=False

@@ -244,6 +244,40 @@ class SWGMM:
             windings=windings,
         )
 
+    @classmethod
+    def from_raw_numpy(
+        cls,
+        raw: np.ndarray,
+        num_components: int,
+        *,
+        log_var_min: float = -10.0,
+        log_var_max: float = 10.0,
+        rho_scale: float = 0.99,
+        windings: Sequence[int] = (-1, 0, 1),
+    ) -> SWGMM:
+        """:meth:`from_raw` computed in numpy, for ``raw (M, 6K)`` on the CPU.
+
+        The same transforms, without torch's per-op dispatch (about 1 µs per op in numpy
+        against several in torch), which dominates the small per-step queries of the
+        trajectory predictor. Not differentiable; tested equal to :meth:`from_raw`.
+        """
+        r = np.asarray(raw).reshape(*np.shape(raw)[:-1], num_components, RAW_PER_COMPONENT)
+        logits = r[..., 0]
+        shifted = logits - logits.max(axis=-1, keepdims=True)
+        log_w = shifted - np.log(np.exp(shifted).sum(axis=-1, keepdims=True))
+        speed_raw = r[..., 1]
+        speed = np.maximum(speed_raw, 0.0) + np.log1p(np.exp(-np.abs(speed_raw)))  # softplus
+        std_s = np.exp(0.5 * np.clip(r[..., 3], log_var_min, log_var_max))
+        std_a = np.exp(0.5 * np.clip(r[..., 4], log_var_min, log_var_max))
+        rho = rho_scale * np.tanh(r[..., 5])
+
+        def t(a: np.ndarray) -> Tensor:
+            return torch.from_numpy(np.ascontiguousarray(a))
+
+        return cls._from_parts(
+            t(log_w), t(speed), t(r[..., 2]), t(std_s), t(std_a), t(rho), windings
+        )
+
     @staticmethod
     def raw_bias_init(num_components: int, mean_speed_mps: float = 1.0, std: float = 0.5) -> Tensor:
         """Output-layer bias ``(6K,)`` that starts every component at a sensible place.

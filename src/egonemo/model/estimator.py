@@ -151,6 +151,43 @@ def _as_xy(xy: npt.ArrayLike | Tensor, device: torch.device) -> Tensor:
     return t.to(device=device, dtype=torch.float32)
 
 
+class _NumpyMotionHead:
+    """The motion head of one scan in numpy: bilinear read, MLP, :meth:`SWGMM.from_raw_numpy`.
+
+    The same arithmetic as :class:`~egonemo.model.heads.MotionHead` (tested equal), on a
+    ``(H·W, C)`` feature table and weight matrices copied once per field.
+    """
+
+    def __init__(self, model: EgoNeMo, bev: Tensor) -> None:
+        _, c, h, w = bev.shape
+        self.table = bev[0].permute(1, 2, 0).reshape(h * w, c).contiguous().numpy()  # (H·W, C)
+        self.n = model.grid.num_cells
+        self.half, self.cell = model.grid.half_extent_m, model.grid.cell_m
+        linears = [m for m in model.motion_head.mlp if isinstance(m, torch.nn.Linear)]
+        self.layers = [
+            (m.weight.detach().numpy().T.copy(), m.bias.detach().numpy()) for m in linears
+        ]
+        self.k = model.num_components
+
+    def query(self, xy: np.ndarray) -> SWGMM:
+        n = self.n
+        pix = np.clip((xy + self.half) / self.cell - 0.5, 0.0, n - 1.0)  # (M, 2)
+        lo = np.minimum(np.floor(pix), n - 2).astype(np.int64)
+        frac = (pix - lo).astype(np.float32)
+        x0, y0 = lo[:, 0], lo[:, 1]
+        fx, fy = frac[:, :1], frac[:, 1:]
+        t = self.table
+        row = y0 * n + x0
+        top = t[row] * (1 - fx) + t[row + 1] * fx
+        bottom = t[row + n] * (1 - fx) + t[row + n + 1] * fx
+        h = top * (1 - fy) + bottom * fy  # (M, C)
+        for i, (weight, bias) in enumerate(self.layers):
+            h = h @ weight + bias
+            if i < len(self.layers) - 1:
+                np.maximum(h, 0.0, out=h)
+        return SWGMM.from_raw_numpy(h, self.k)
+
+
 class LidarMoDField:
     """The MoD predicted from one scan: SWGMMs and frequency at any base-frame (x, y).
 
@@ -164,12 +201,25 @@ class LidarMoDField:
         self.bev = bev
         self.grid: BEVGrid = model.grid
         self._frequency: Tensor | None = None
+        self._numpy_head: _NumpyMotionHead | None = None
 
     @torch.no_grad()
     def query(self, xy: npt.ArrayLike | Tensor) -> SWGMM:
-        """Mixtures with batch shape ``(M,)`` at positions ``xy (M, 2)``."""
-        pos = _as_xy(xy, self.bev.device)
-        return self.model.motion(self.bev, pos[None]).reshape(len(pos))
+        """Mixtures with batch shape ``(M,)`` at positions ``xy (M, 2)``.
+
+        On the CPU the motion head runs in numpy (:class:`_NumpyMotionHead`): the trajectory
+        predictor queries ~150 positions per step, where torch's per-op dispatch would cost
+        several times the arithmetic. Elsewhere (CUDA) it is the model's own forward.
+        """
+        if self.bev.device.type == "cpu":
+            if self._numpy_head is None:
+                self._numpy_head = _NumpyMotionHead(self.model, self.bev)
+            pos = np.asarray(xy.cpu() if isinstance(xy, Tensor) else xy, dtype=np.float32)
+            if pos.ndim != 2 or pos.shape[1] != 2:
+                raise ValueError(f"xy must be (M, 2), got {pos.shape}")
+            return self._numpy_head.query(pos)
+        pos_t = _as_xy(xy, self.bev.device)
+        return self.model.motion(self.bev, pos_t[None]).reshape(len(pos_t))
 
     def log_prob(
         self,

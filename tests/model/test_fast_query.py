@@ -1,0 +1,36 @@
+"""The CPU query path of LidarMoDField (numpy motion head) equals the model's torch forward."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from egonemo.model.estimator import MoDEstimator
+from egonemo.model.network import EgoNeMo
+from egonemo.model.presets import preset
+
+
+def test_numpy_query_equals_torch_forward() -> None:
+    torch.manual_seed(0)
+    cfg = preset("motion-gs-freq-pni")
+    model = EgoNeMo(cfg.model)
+    with torch.no_grad():  # non-trivial head weights, so every layer matters
+        for p in model.motion_head.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+    est = MoDEstimator.from_model(model, cfg, device="cpu")
+    rng = np.random.default_rng(0)
+    points = np.column_stack(
+        [rng.uniform(-10, 10, (4000, 2)), rng.uniform(-0.7, 2, 4000), np.ones(4000)]
+    )
+    field = est.estimate(points.astype(np.float32))
+    # Inside, on the edges and outside the crop (border values are clamped the same way).
+    xy = np.vstack(
+        [rng.uniform(-10, 10, (300, 2)), [[-10, -10], [9.99, 9.99], [15, -20], [0.1, 0.1]]]
+    )
+    fast = field.query(xy)
+    with torch.no_grad():
+        slow = model.motion(field.bev, torch.as_tensor(xy, dtype=torch.float32)[None]).reshape(
+            len(xy)
+        )
+    for name in ("log_weights", "mean_speed", "mean_heading", "std_speed", "std_heading", "rho"):
+        torch.testing.assert_close(getattr(fast, name), getattr(slow, name), rtol=1e-4, atol=1e-5)

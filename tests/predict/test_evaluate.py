@@ -133,6 +133,12 @@ def test_predict_command_on_a_cliff_map_and_tracks(tmp_path, monkeypatch, capsys
     assert len(rows) == 6
 
 
-def test_predict_command_says_what_is_not_wired(capsys):
+def test_predict_command_names_what_is_missing(capsys, tmp_path):
     assert main(["predict", "--checkpoint", "c.ckpt", "--data", "d", "--split", "unknown"]) == 2
-    assert "not wired" in capsys.readouterr().err
+    assert "--data d does not exist" in capsys.readouterr().err
+    assert main(["predict", "--checkpoint", "c.ckpt"]) == 2
+    assert "give tracks and a map" in capsys.readouterr().err
+    assert main(["predict", "--data", str(tmp_path), "--split", "unknown"]) == 2
+    assert "('hmp',) need a map: --checkpoint C or --cliff-map F" in capsys.readouterr().err
+    assert main(["predict", "--data", str(tmp_path), "--method", "cvm"]) == 2
+    assert "no sequences in split 'test_unknown'" in capsys.readouterr().err

@@ -109,6 +109,8 @@ def pool_windows(
 
 def open_split(data: Path, split: str) -> list[DataSequence]:
     """The sequences of ``split`` (``test_unknown``, ``test_known``, ``train``) under ``data``."""
+    if not Path(data).exists():
+        raise DataError(f"--data {data} does not exist")
     tasks = [t for t in find_sequences(Path(data), SourceConfig()) if t.split == split]
     if not tasks:
         raise DataError(f"{data}: no sequences in split {split!r}")

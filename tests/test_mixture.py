@@ -352,15 +352,3 @@ def test_indexing_selects_batch_elements() -> None:
     sub = mix[1:3]
     assert sub.batch_shape == (2,)
     torch.testing.assert_close(sub.log_prob(1.0, 2.0), mix.log_prob(1.0, 2.0)[1:3])
-
-
-def test_from_raw_numpy_equals_from_raw() -> None:
-    rng = np.random.default_rng(4)
-    raw = rng.normal(scale=3.0, size=(50, 18)).astype(np.float32)
-    raw[0, 3] = -40.0  # clamped log-variance
-    raw[1, 1] = 30.0  # large softplus input
-    raw[2, 1] = -30.0
-    a = SWGMM.from_raw(torch.from_numpy(raw), 3)
-    b = SWGMM.from_raw_numpy(raw, 3)
-    for name in ("log_weights", "mean_speed", "mean_heading", "std_speed", "std_heading", "rho"):
-        torch.testing.assert_close(getattr(b, name), getattr(a, name), rtol=1e-5, atol=1e-6)

@@ -63,10 +63,12 @@ class DemoProfile(NamedTuple):
     horizons: tuple[int, ...]
 
 
-# 10 locations cycle through the 7 families; the last three (corridor, junction, lobby) are held
-# out, each family keeping a training location. 12 hold out four (up to plaza).
+# Locations cycle through the 7 families and the last ones are held out, each family keeping a
+# training location: with 10 locations corridor, junction and lobby; with 20 lobby, cafe, plaza
+# and doorway. Many short sequences at many places beat few long ones: generalising to a new
+# layout needs many layouts to learn from.
 QUICK = DemoProfile(10, 2, 16.0, 0.4, 30, 5, (6, 12))
-FULL = DemoProfile(12, 3, 40.0, 0.2, 45, 8, (12, 24))
+FULL = DemoProfile(20, 2, 24.0, 0.2, 45, 8, (12, 24))
 
 #: Narrower than the paper's network (documented in the report) so training fits on a CPU.
 DEMO_MODEL = (
@@ -121,7 +123,7 @@ def simulate_world(cfg: DemoConfig, profile: DemoProfile, out: Path) -> tuple[Pa
             f"duration_s={profile.duration_s}",
             f"seed={cfg.seed}",
             f"workers={cfg.workers}",
-            "splits.test_unknown_fraction=0.3",
+            f"splits.test_unknown_fraction={0.3 if cfg.quick else 0.2}",
             f"lidar.azimuth_step_deg={profile.azimuth_step_deg}",
             f"crowd.max_walkers={profile.max_walkers}",
         ],

@@ -245,37 +245,30 @@ class SWGMM:
         )
 
     @classmethod
-    def from_raw_numpy(
+    def from_parameters(
         cls,
-        raw: np.ndarray,
-        num_components: int,
-        *,
-        log_var_min: float = -10.0,
-        log_var_max: float = 10.0,
-        rho_scale: float = 0.99,
+        log_weights: TensorLike,
+        mean_speed: TensorLike,
+        mean_heading: TensorLike,
+        std_speed: TensorLike,
+        std_heading: TensorLike,
+        rho: TensorLike,
         windings: Sequence[int] = (-1, 0, 1),
     ) -> SWGMM:
-        """:meth:`from_raw` computed in numpy, for ``raw (M, 6K)`` on the CPU.
+        """A mixture from its stored parametrisation, each ``(..., K)``, without validation.
 
-        The same transforms, without torch's per-op dispatch (about 1 µs per op in numpy
-        against several in torch), which dominates the small per-step queries of the
-        trajectory predictor. Not differentiable; tested equal to :meth:`from_raw`.
+        For fast paths that already produce log-weights, standard deviations and correlations
+        (e.g. a compiled motion head); mean headings are wrapped to [0, 2π) here.
         """
-        r = np.asarray(raw).reshape(*np.shape(raw)[:-1], num_components, RAW_PER_COMPONENT)
-        logits = r[..., 0]
-        shifted = logits - logits.max(axis=-1, keepdims=True)
-        log_w = shifted - np.log(np.exp(shifted).sum(axis=-1, keepdims=True))
-        speed_raw = r[..., 1]
-        speed = np.maximum(speed_raw, 0.0) + np.log1p(np.exp(-np.abs(speed_raw)))  # softplus
-        std_s = np.exp(0.5 * np.clip(r[..., 3], log_var_min, log_var_max))
-        std_a = np.exp(0.5 * np.clip(r[..., 4], log_var_min, log_var_max))
-        rho = rho_scale * np.tanh(r[..., 5])
-
-        def t(a: np.ndarray) -> Tensor:
-            return torch.from_numpy(np.ascontiguousarray(a))
-
+        lw = _as_tensor(log_weights)
         return cls._from_parts(
-            t(log_w), t(speed), t(r[..., 2]), t(std_s), t(std_a), t(rho), windings
+            lw,
+            _as_tensor(mean_speed, like=lw),
+            _as_tensor(mean_heading, like=lw),
+            _as_tensor(std_speed, like=lw),
+            _as_tensor(std_heading, like=lw),
+            _as_tensor(rho, like=lw),
+            windings,
         )
 
     @staticmethod

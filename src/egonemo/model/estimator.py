@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 import numpy.typing as npt
 import torch
@@ -151,11 +152,63 @@ def _as_xy(xy: npt.ArrayLike | Tensor, device: torch.device) -> Tensor:
     return t.to(device=device, dtype=torch.float32)
 
 
-class _NumpyMotionHead:
-    """The motion head of one scan in numpy: bilinear read, MLP, :meth:`SWGMM.from_raw_numpy`.
+@numba.njit(cache=True)
+def _raw_to_parameters(raw: np.ndarray, k: int) -> tuple[np.ndarray, ...]:  # pragma: no cover
+    """:meth:`SWGMM.from_raw`'s transforms (default clamps) for ``raw (M, 6K)``, compiled."""
+    m = raw.shape[0]
+    log_w = np.empty((m, k), np.float32)
+    speed = np.empty((m, k), np.float32)
+    heading = np.empty((m, k), np.float32)
+    std_s = np.empty((m, k), np.float32)
+    std_a = np.empty((m, k), np.float32)
+    rho = np.empty((m, k), np.float32)
+    for i in range(m):
+        top = -np.inf
+        for j in range(k):
+            top = max(top, raw[i, 6 * j])
+        total = 0.0
+        for j in range(k):
+            total += np.exp(raw[i, 6 * j] - top)
+        log_total = np.log(total)
+        for j in range(k):
+            r = raw[i, 6 * j : 6 * j + 6]
+            log_w[i, j] = r[0] - top - log_total
+            speed[i, j] = max(r[1], 0.0) + np.log1p(np.exp(-abs(r[1])))
+            heading[i, j] = r[2]
+            std_s[i, j] = np.exp(0.5 * min(max(r[3], -10.0), 10.0))
+            std_a[i, j] = np.exp(0.5 * min(max(r[4], -10.0), 10.0))
+            rho[i, j] = 0.99 * np.tanh(r[5])
+    return log_w, speed, heading, std_s, std_a, rho
 
-    The same arithmetic as :class:`~egonemo.model.heads.MotionHead` (tested equal), on a
-    ``(H·W, C)`` feature table and weight matrices copied once per field.
+
+@numba.njit(cache=True)
+def _bilinear_rows(
+    table: np.ndarray, xy: np.ndarray, n: int, half_m: float, cell_m: float
+) -> np.ndarray:  # pragma: no cover
+    """:func:`~egonemo.model.bev.bilinear_sample` of a ``(n·n, C)`` table at ``xy (M, 2)``."""
+    m, c = xy.shape[0], table.shape[1]
+    out = np.empty((m, c), np.float32)
+    for i in range(m):
+        px = min(max((xy[i, 0] + half_m) / cell_m - 0.5, 0.0), n - 1.0)
+        py = min(max((xy[i, 1] + half_m) / cell_m - 0.5, 0.0), n - 1.0)
+        x0 = min(int(np.floor(px)), n - 2)
+        y0 = min(int(np.floor(py)), n - 2)
+        fx, fy = np.float32(px - x0), np.float32(py - y0)
+        r = y0 * n + x0
+        for j in range(c):
+            top = table[r, j] * (1 - fx) + table[r + 1, j] * fx
+            bottom = table[r + n, j] * (1 - fx) + table[r + n + 1, j] * fx
+            out[i, j] = top * (1 - fy) + bottom * fy
+    return out
+
+
+class _FastMotionHead:
+    """The motion head of one scan with few dispatches: a compiled bilinear read
+    (:func:`_bilinear_rows`), torch matmuls, compiled raw-to-parameter transforms
+    (:func:`_raw_to_parameters`).
+
+    The same arithmetic as :class:`~egonemo.model.heads.MotionHead` followed by
+    :meth:`SWGMM.from_raw` (tested equal), on a ``(H·W, C)`` feature table copied once.
     """
 
     def __init__(self, model: EgoNeMo, bev: Tensor) -> None:
@@ -164,28 +217,18 @@ class _NumpyMotionHead:
         self.n = model.grid.num_cells
         self.half, self.cell = model.grid.half_extent_m, model.grid.cell_m
         linears = [m for m in model.motion_head.mlp if isinstance(m, torch.nn.Linear)]
-        self.layers = [
-            (m.weight.detach().numpy().T.copy(), m.bias.detach().numpy()) for m in linears
-        ]
+        self.layers = [(m.weight.detach().T.contiguous(), m.bias.detach()) for m in linears]
         self.k = model.num_components
 
     def query(self, xy: np.ndarray) -> SWGMM:
-        n = self.n
-        pix = np.clip((xy + self.half) / self.cell - 0.5, 0.0, n - 1.0)  # (M, 2)
-        lo = np.minimum(np.floor(pix), n - 2).astype(np.int64)
-        frac = (pix - lo).astype(np.float32)
-        x0, y0 = lo[:, 0], lo[:, 1]
-        fx, fy = frac[:, :1], frac[:, 1:]
-        t = self.table
-        row = y0 * n + x0
-        top = t[row] * (1 - fx) + t[row + 1] * fx
-        bottom = t[row + n] * (1 - fx) + t[row + n + 1] * fx
-        h = top * (1 - fy) + bottom * fy  # (M, C)
-        for i, (weight, bias) in enumerate(self.layers):
-            h = h @ weight + bias
+        feats = _bilinear_rows(self.table, xy, self.n, self.half, self.cell)  # (M, C)
+        h = torch.from_numpy(feats)
+        for i, (weight_t, bias) in enumerate(self.layers):
+            h = torch.addmm(bias, h, weight_t)
             if i < len(self.layers) - 1:
-                np.maximum(h, 0.0, out=h)
-        return SWGMM.from_raw_numpy(h, self.k)
+                h.relu_()
+        log_w, speed, heading, std_s, std_a, rho = _raw_to_parameters(h.numpy(), self.k)
+        return SWGMM.from_parameters(log_w, speed, heading, std_s, std_a, rho)
 
 
 class LidarMoDField:
@@ -201,23 +244,23 @@ class LidarMoDField:
         self.bev = bev
         self.grid: BEVGrid = model.grid
         self._frequency: Tensor | None = None
-        self._numpy_head: _NumpyMotionHead | None = None
+        self._fast_head: _FastMotionHead | None = None
 
     @torch.no_grad()
     def query(self, xy: npt.ArrayLike | Tensor) -> SWGMM:
         """Mixtures with batch shape ``(M,)`` at positions ``xy (M, 2)``.
 
-        On the CPU the motion head runs in numpy (:class:`_NumpyMotionHead`): the trajectory
-        predictor queries ~150 positions per step, where torch's per-op dispatch would cost
-        several times the arithmetic. Elsewhere (CUDA) it is the model's own forward.
+        On the CPU the motion head runs with few dispatches (:class:`_FastMotionHead`): the
+        trajectory predictor queries ~150 positions per step, where torch's per-op dispatch
+        would cost several times the arithmetic. Elsewhere (CUDA) it is the model's forward.
         """
         if self.bev.device.type == "cpu":
-            if self._numpy_head is None:
-                self._numpy_head = _NumpyMotionHead(self.model, self.bev)
+            if self._fast_head is None:
+                self._fast_head = _FastMotionHead(self.model, self.bev)
             pos = np.asarray(xy.cpu() if isinstance(xy, Tensor) else xy, dtype=np.float32)
             if pos.ndim != 2 or pos.shape[1] != 2:
                 raise ValueError(f"xy must be (M, 2), got {pos.shape}")
-            return self._numpy_head.query(pos)
+            return self._fast_head.query(pos)
         pos_t = _as_xy(xy, self.bev.device)
         return self.model.motion(self.bev, pos_t[None]).reshape(len(pos_t))
 

@@ -240,9 +240,16 @@ def write_report(
         else ""
     )
     rep.paragraph(
-        f"{total_tracks} tracks gave {len(pooled.windows.track_id)} windows ({short} tracks too "
-        f"short for one); windows scored per horizon: {scored}."
-        + (f" Counts: {counts}." if counts is not None else "")
+        f"{total_tracks} tracks gave {len(pooled.windows.track_id) + pooled.outside_map} "
+        f"windows ({short} tracks too short for one); {pooled.outside_map} start outside the "
+        f"20 m crop of their scan and are not predicted; windows scored per horizon: {scored}."
+        + (
+            f" Of the predicted steps, {100 * counts.fallback_fraction:.0f}% left the crop and "
+            f"continued at constant velocity ({counts.future_leaves_support} windows' true "
+            "futures leave it)."
+            if counts is not None
+            else ""
+        )
     )
     fig = prediction_figure(estimators["ours"], unknown, pooled, max(horizons) if horizons else 12)
     if fig is not None:

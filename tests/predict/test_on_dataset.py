@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -72,6 +73,27 @@ def test_maps_come_from_the_nearest_scan(world: Path) -> None:
     assert len(calls) == 1  # cached per scan
 
 
+def test_windows_outside_the_map_are_counted_not_predicted(world: Path) -> None:
+    (seq,) = open_split(world, "test_unknown")
+    far = ConstantField(SWGMM([1.0], [1.0], [0.0], [[[0.1, 0.0], [0.0, 0.1]]]))
+
+    class Band(ConstantField):  # support only where base-frame y > 0
+        def contains(self, xy):  # type: ignore[no-untyped-def]
+            return np.asarray(xy)[:, 1] > 0
+
+    band = Band(far.mixture)
+    _, pooled = predict_on_sequences(
+        [seq], ["hmp"], [3], field_of_scan=lambda p: band, windows=WINDOWS
+    )
+    assert pooled.outside_map > 0 and len(pooled.windows.track_id) > 0
+    everything, _ = sequence_windows(seq, WINDOWS)
+    assert pooled.outside_map + len(pooled.windows.track_id) == len(everything.track_id)
+    maps = SequenceMaps(seq, lambda p: band)
+    for xy, t in zip(pooled.windows.observed_xy[:, -1], pooled.windows.t_now_s, strict=True):
+        pose = maps(float(t - 0.0 + seq.timestamps_s[0])).map_T_tracks  # first block: no shift
+        assert (pose[:2, :2] @ xy + pose[:2, 3])[1] > 0
+
+
 def test_pooled_cvm_equals_per_sequence_cvm(world: Path) -> None:
     sequences = open_split(world, "train") + open_split(world, "test_unknown")
     results, pooled = predict_on_sequences(sequences, ["cvm"], [3, 6], windows=WINDOWS)
@@ -101,6 +123,7 @@ def test_predict_command_with_a_checkpoint(
     printed = capsys.readouterr().out
     assert status == 0, printed
     assert "split test_unknown" in printed
+    assert re.search(r"\d+ windows start outside their map \(not predicted\)", printed)
     lines = out.read_text().splitlines()
     assert len(lines) == 1 + 3 * 2  # header + 3 methods x 2 horizons
     values = [float(v) for line in lines[1:] for v in line.split(",")[3:7]]

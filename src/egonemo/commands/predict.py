@@ -146,7 +146,8 @@ def run_on_dataset(args: argparse.Namespace, cfg: PredictConfig) -> int:
     short = sum(c.tracks_too_short for c in pooled.counts)
     print(
         f"{len(sequences)} sequences of split {split}: {tracks} tracks -> "
-        f"{len(pooled.windows.track_id)} windows; {short} tracks too short for a window"
+        f"{len(pooled.windows.track_id)} windows predicted; {short} tracks too short for a "
+        f"window; {pooled.outside_map} windows start outside their map (not predicted)"
     )
     print(format_table(results))
     if args.out is not None:

@@ -62,6 +62,25 @@ class PooledWindows(NamedTuple):
     counts: list[WindowCounts]
     map_for: Callable[[float], WindowMap | MoDField]
     sequences: list[str]
+    outside_map: int = 0
+    """Windows dropped because the pedestrian's current position lies outside its map."""
+
+
+def inside_map(pooled: PooledWindows) -> np.ndarray:
+    """``(W,)`` bool: whether each window's current position lies in its map's support."""
+    w = pooled.windows
+    keep = np.zeros(len(w.t_now_s), dtype=bool)
+    for t in np.unique(w.t_now_s):
+        rows = np.flatnonzero(w.t_now_s == t)
+        entry = pooled.map_for(float(t))
+        field, pose = (
+            (entry.field, entry.map_T_tracks) if isinstance(entry, WindowMap) else (entry, None)
+        )
+        xy = w.observed_xy[rows, -1]
+        if pose is not None:
+            xy = xy @ pose[:2, :2].T + pose[:2, 3]
+        keep[rows] = np.asarray(field.contains(xy), dtype=bool)
+    return keep
 
 
 def sequence_windows(seq: DataSequence, cfg: WindowConfig) -> tuple[Windows, WindowCounts]:
@@ -132,6 +151,14 @@ def predict_on_sequences(
     """ADE/FDE of each method on every window of the sequences."""
     wcfg = windows or WindowConfig()
     pooled = pool_windows(sequences, field_of_scan, wcfg, fixed_field)
+    if field_of_scan is not None or fixed_field is not None:
+        # Only pedestrians the map covers are predicted: a window starting outside the crop
+        # (or beyond every CLiFF location) would only measure the fallback. Counted, not hidden.
+        keep = inside_map(pooled)
+        pooled = pooled._replace(
+            windows=Windows(*(np.asarray(a)[keep] for a in pooled.windows)),
+            outside_map=int((~keep).sum()),
+        )
     if len(pooled.windows.track_id) == 0:
         raise DataError(f"no track of {', '.join(pooled.sequences)} is long enough for a window")
     dt_s = 1.0 / wcfg.fps

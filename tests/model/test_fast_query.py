@@ -34,3 +34,37 @@ def test_numpy_query_equals_torch_forward() -> None:
         )
     for name in ("log_weights", "mean_speed", "mean_heading", "std_speed", "std_heading", "rho"):
         torch.testing.assert_close(getattr(fast, name), getattr(slow, name), rtol=1e-4, atol=1e-5)
+
+
+def test_predictor_fast_path_equals_the_mixture_path() -> None:
+    from egonemo.predict import predict_trajectories
+
+    torch.manual_seed(1)
+    cfg = preset("motion")
+    model = EgoNeMo(cfg.model)
+    with torch.no_grad():
+        for p in model.motion_head.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+    rng = np.random.default_rng(1)
+    points = np.column_stack(
+        [rng.uniform(-10, 10, (3000, 2)), rng.uniform(-0.7, 2, 3000), np.ones(3000)]
+    )
+    field = MoDEstimator.from_model(model, cfg, device="cpu").estimate(points.astype(np.float32))
+
+    class MixtureOnly:  # the same field without the optional query_arrays
+        def query(self, xy):  # type: ignore[no-untyped-def]
+            return field.query(xy)
+
+        def log_prob(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+            return field.log_prob(*args, **kwargs)
+
+        def contains(self, xy):  # type: ignore[no-untyped-def]
+            return field.contains(xy)
+
+    t = np.arange(7)[:, None] / 3.0
+    observed = np.stack(
+        [np.hstack([1.2 * t + x0, 0.3 * t + y0]) for x0, y0 in rng.uniform(-8, 6, (20, 2))]
+    )
+    fast = predict_trajectories(field, observed, dt_s=1 / 3, horizon=12, k=3)
+    slow = predict_trajectories(MixtureOnly(), observed, dt_s=1 / 3, horizon=12, k=3)
+    np.testing.assert_allclose(fast, slow, atol=1e-4)

@@ -154,14 +154,18 @@ def _as_xy(xy: npt.ArrayLike | Tensor, device: torch.device) -> Tensor:
 
 @numba.njit(cache=True)
 def _raw_to_parameters(raw: np.ndarray, k: int) -> tuple[np.ndarray, ...]:  # pragma: no cover
-    """:meth:`SWGMM.from_raw`'s transforms (default clamps) for ``raw (M, 6K)``, compiled."""
+    """:meth:`SWGMM.from_raw`'s transforms (default clamps) for ``raw (M, 6K)``, compiled.
+
+    Returns float64 ``(M, K)`` log-weights, mean speeds, mean headings in [0, 2π), speed and
+    heading standard deviations and correlations.
+    """
     m = raw.shape[0]
-    log_w = np.empty((m, k), np.float32)
-    speed = np.empty((m, k), np.float32)
-    heading = np.empty((m, k), np.float32)
-    std_s = np.empty((m, k), np.float32)
-    std_a = np.empty((m, k), np.float32)
-    rho = np.empty((m, k), np.float32)
+    log_w = np.empty((m, k))
+    speed = np.empty((m, k))
+    heading = np.empty((m, k))
+    std_s = np.empty((m, k))
+    std_a = np.empty((m, k))
+    rho = np.empty((m, k))
     for i in range(m):
         top = -np.inf
         for j in range(k):
@@ -174,7 +178,7 @@ def _raw_to_parameters(raw: np.ndarray, k: int) -> tuple[np.ndarray, ...]:  # pr
             r = raw[i, 6 * j : 6 * j + 6]
             log_w[i, j] = r[0] - top - log_total
             speed[i, j] = max(r[1], 0.0) + np.log1p(np.exp(-abs(r[1])))
-            heading[i, j] = r[2]
+            heading[i, j] = r[2] % (2.0 * np.pi)
             std_s[i, j] = np.exp(0.5 * min(max(r[3], -10.0), 10.0))
             std_a[i, j] = np.exp(0.5 * min(max(r[4], -10.0), 10.0))
             rho[i, j] = 0.99 * np.tanh(r[5])
@@ -220,15 +224,20 @@ class _FastMotionHead:
         self.layers = [(m.weight.detach().T.contiguous(), m.bias.detach()) for m in linears]
         self.k = model.num_components
 
-    def query(self, xy: np.ndarray) -> SWGMM:
-        feats = _bilinear_rows(self.table, xy, self.n, self.half, self.cell)  # (M, C)
-        h = torch.from_numpy(feats)
+    def arrays(self, xy: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The mixture parameters at ``xy (M, 2)`` as float64 ``(M, K)`` arrays."""
+        feats = _bilinear_rows(self.table, xy.astype(np.float32), self.n, self.half, self.cell)
+        h = torch.from_numpy(feats)  # (M, C)
         for i, (weight_t, bias) in enumerate(self.layers):
             h = torch.addmm(bias, h, weight_t)
             if i < len(self.layers) - 1:
                 h.relu_()
-        log_w, speed, heading, std_s, std_a, rho = _raw_to_parameters(h.numpy(), self.k)
-        return SWGMM.from_parameters(log_w, speed, heading, std_s, std_a, rho)
+        return _raw_to_parameters(h.numpy(), self.k)
+
+    def query(self, xy: np.ndarray) -> SWGMM:
+        log_w, speed, heading, std_s, std_a, rho = self.arrays(xy)
+        mix = SWGMM.from_parameters(log_w, speed, heading, std_s, std_a, rho)
+        return mix.to(dtype=torch.float32)  # as the model's own forward
 
 
 class LidarMoDField:
@@ -297,7 +306,23 @@ class LidarMoDField:
 
     def contains(self, xy: npt.ArrayLike) -> np.ndarray:
         """``(M,)`` bool: inside the crop the model saw."""
+        if isinstance(xy, np.ndarray) and xy.ndim == 2:
+            h = self.grid.half_extent_m
+            return np.asarray(((xy >= -h) & (xy < h)).all(axis=1))
         return self.grid.contains(_as_xy(xy, torch.device("cpu"))).numpy()
+
+    def query_arrays(self, xy: np.ndarray) -> tuple[np.ndarray, ...] | None:
+        """The mixtures at ``xy (M, 2)`` as float64 ``(M, K)`` arrays (log-weights, mean speeds,
+        mean headings, speed and heading stds, correlations), or None off the CPU.
+
+        An optional fast path of the :class:`~egonemo.field.MoDField` interface: the
+        trajectory predictor uses it when a field has it, skipping the tensors in between.
+        """
+        if self.bev.device.type != "cpu":
+            return None
+        if self._fast_head is None:
+            self._fast_head = _FastMotionHead(self.model, self.bev)
+        return self._fast_head.arrays(np.asarray(xy, dtype=np.float64))
 
 
 class MoDEstimator:

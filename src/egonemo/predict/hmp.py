@@ -224,18 +224,35 @@ def _rollout_numba(
     out_speed = np.empty((num_roll, horizon))
     out_heading = np.empty((num_roll, horizon))
     out_fallback = np.empty((num_roll, horizon), dtype=bool)
+    fast = getattr(field, "query_arrays", None)  # optional fast path (see LidarMoDField)
     for t in range(horizon):
-        query_xy = torch.as_tensor(pos.copy(), dtype=obs.dtype)
-        prior = field.query(query_xy)
-        support = field_support(field, query_xy).numpy()
+        params = fast(pos) if fast is not None else None
+        if params is not None:
+            support = np.asarray(field.contains(pos), dtype=bool)
+        else:
+            query_xy = torch.as_tensor(pos.copy(), dtype=obs.dtype)
+            prior = field.query(query_xy)
+            support = field_support(field, query_xy).numpy()
+            params = tuple(
+                _f64(p)
+                for p in (
+                    prior.log_weights,
+                    prior.mean_speed,
+                    prior.mean_heading,
+                    prior.std_speed,
+                    prior.std_heading,
+                    prior.rho,
+                )
+            )
+        log_w, mean_s, mean_a, std_s, std_a, rho = params
         hmp_step(
             t,
-            _f64(prior.log_weights),
-            _f64(prior.mean_speed),
-            _f64(prior.mean_heading),
-            _f64(prior.std_speed),
-            _f64(prior.std_heading),
-            _f64(prior.rho),
+            log_w,
+            mean_s,
+            mean_a,
+            std_s,
+            std_a,
+            rho,
             support,
             pos,
             speed,

@@ -197,7 +197,10 @@ def main() -> None:
         prior = mlp_field.query(pos)
         speed = torch.ones(num_roll, dtype=torch.float64)
         pieces = {
-            "LidarMoDField query (numpy head)": lambda: lidar_field.query(pos),  # type: ignore[attr-defined]
+            "LidarMoDField query (SWGMM)": lambda: lidar_field.query(pos),  # type: ignore[attr-defined]
+            "LidarMoDField query_arrays (fast path)": lambda: lidar_field.query_arrays(  # type: ignore[attr-defined]
+                pos.numpy()
+            ),
             "MLP-field query": lambda: mlp_field.query(pos),
             "  of it grid_sample": lambda: F.grid_sample(
                 mlp_field.bev, grid, mode="bilinear", align_corners=False

@@ -11,8 +11,23 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 import numpy.typing as npt
+import torch
 
 from egonemo.mixture import SWGMM
+
+
+def mixture_log_prob(
+    mix: SWGMM, speed: npt.ArrayLike, heading: npt.ArrayLike, heading_std_rad: float | None = None
+) -> np.ndarray:
+    """``mix.log_prob`` evaluated in float64 without gradients, as a numpy array.
+
+    What a field's ``log_prob`` returns once it has queried its mixtures.
+    """
+    with torch.no_grad():
+        m = mix.to(dtype=torch.float64)
+        s = torch.as_tensor(np.asarray(speed, dtype=np.float64), device=m.device)
+        a = torch.as_tensor(np.asarray(heading, dtype=np.float64), device=m.device)
+        return np.asarray(m.log_prob(s, a, heading_std_rad).cpu().numpy(), dtype=np.float64)
 
 
 @runtime_checkable

@@ -14,6 +14,7 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
+from egonemo.field import mixture_log_prob
 from egonemo.mixture import SWGMM
 
 
@@ -64,13 +65,7 @@ class ConstantField:
         heading: npt.ArrayLike,
         heading_std_rad: float | None = None,
     ) -> np.ndarray:
-        mix = self.mixture.reshape(1)
-        out = mix.log_prob(
-            np.asarray(speed, dtype=np.float64),
-            np.asarray(heading, dtype=np.float64),
-            heading_std_rad,
-        )
-        return np.asarray(out.detach().cpu().numpy(), dtype=np.float64)
+        return mixture_log_prob(self.mixture.reshape(1), speed, heading, heading_std_rad)
 
     def contains(self, xy: npt.ArrayLike) -> np.ndarray:
         return np.ones(len(np.asarray(xy).reshape(-1, 2)), dtype=bool)

@@ -23,6 +23,7 @@ import torch
 from scipy.spatial import cKDTree
 
 from egonemo.errors import DataError
+from egonemo.field import mixture_log_prob
 from egonemo.mixture import SWGMM
 
 NEMO_COLUMNS = (
@@ -79,12 +80,7 @@ class CliffMap:
         heading: npt.ArrayLike,
         heading_std_rad: float | None = None,
     ) -> np.ndarray:
-        mix = self.query(xy)
-        with torch.no_grad():
-            out = mix.log_prob(
-                np.asarray(speed, dtype=float), np.asarray(heading, dtype=float), heading_std_rad
-            )
-        return np.asarray(out.cpu().numpy(), dtype=np.float64)
+        return mixture_log_prob(self.query(xy), speed, heading, heading_std_rad)
 
 
 def read_cliff_rows(path: Path) -> np.ndarray:

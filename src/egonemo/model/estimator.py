@@ -34,6 +34,7 @@ from egonemo.config import (
     config_to_dict,
 )
 from egonemo.errors import EgonemoError
+from egonemo.field import mixture_log_prob
 from egonemo.mixture import SWGMM
 from egonemo.model.bev import BEVGrid, bilinear_sample
 from egonemo.model.network import EgoNeMo
@@ -281,10 +282,7 @@ class LidarMoDField:
         heading_std_rad: float | None = None,
     ) -> np.ndarray:
         """Log density ``(M,)`` (float64) of velocities (m/s, rad) observed at ``xy (M, 2)``."""
-        mix = self.query(xy).to(dtype=torch.float64)
-        speed_t = torch.as_tensor(np.asarray(speed, dtype=np.float64), device=mix.device)
-        heading_t = torch.as_tensor(np.asarray(heading, dtype=np.float64), device=mix.device)
-        return mix.log_prob(speed_t, heading_t, heading_std_rad).cpu().numpy()
+        return mixture_log_prob(self.query(xy), speed, heading, heading_std_rad)
 
     def frequency_map(self) -> Tensor:
         """``(H, W)`` frequency scores on the BEV grid, indexed ``[iy, ix]``."""

@@ -15,6 +15,7 @@ import numpy.typing as npt
 import torch
 from torch import Tensor
 
+from egonemo.field import mixture_log_prob
 from egonemo.mixture import SWGMM
 
 
@@ -93,8 +94,7 @@ class GridField:
         heading_std_rad: float | None = None,
     ) -> np.ndarray:
         """Log density ``(M,)`` of velocities (m/s, rad) at positions ``(M, 2)``."""
-        lp = self.query(xy).log_prob(speed, heading, heading_std_rad=heading_std_rad)
-        return np.asarray(lp.detach().cpu().numpy(), dtype=float)
+        return mixture_log_prob(self.query(xy), speed, heading, heading_std_rad)
 
     def contains(self, xy: npt.ArrayLike | Tensor) -> np.ndarray:
         """``(M,)`` bool: inside the grid's extent."""

@@ -99,7 +99,7 @@ def prediction_figure(
     """Predictions of the busiest scene of the unknown locations over its motion map."""
     from egonemo.predict import predict_trajectories
     from egonemo.predict.evaluate import WindowMap
-    from egonemo.predict.on_dataset import SEQUENCE_TIME_BLOCK_S
+    from egonemo.predict.on_dataset import SEQUENCE_TIME_BLOCK_S, in_map_frame
     from egonemo.predict.plot import plot_predictions
     from egonemo.predict.tracks import busiest_scene
 
@@ -114,12 +114,8 @@ def prediction_figure(
         return None
     field, pose = window_map.field, window_map.map_T_tracks
 
-    def to_map(xy: np.ndarray) -> np.ndarray:
-        out = transform_points(pose, np.nan_to_num(xy, nan=0.0))
-        return np.where(np.isnan(xy), np.nan, out)
-
-    observed = to_map(windows.observed_xy[idx])
-    future = to_map(windows.future_xy[idx][:, :horizon])
+    observed = in_map_frame(pose, windows.observed_xy[idx])
+    future = in_map_frame(pose, windows.future_xy[idx][:, :horizon])
     predicted = predict_trajectories(field, observed, dt_s=1 / 3, horizon=horizon, k=3)
     fig, ax = plt.subplots(figsize=(9, 9))
     plot_predictions(ax, field, observed, predicted, future, extent=(-10, 10, -10, 10), cell_m=1.0)

@@ -195,14 +195,12 @@ def _run_predictions(args: argparse.Namespace) -> int:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     from egonemo.data.jrdb import load_sequence
     from egonemo.errors import EgonemoError
-    from egonemo.geometry import transform_points
     from egonemo.model.estimator import MoDEstimator
     from egonemo.predict import predict_trajectories
-    from egonemo.predict.on_dataset import SequenceMaps, sequence_windows
+    from egonemo.predict.on_dataset import SequenceMaps, in_map_frame, sequence_windows
     from egonemo.predict.plot import plot_predictions
     from egonemo.predict.tracks import WindowConfig, busiest_scene
 
@@ -214,12 +212,8 @@ def _run_predictions(args: argparse.Namespace) -> int:
     estimator = MoDEstimator.from_checkpoint(args.checkpoint, device=args.device)
     window_map = SequenceMaps(seq, estimator.estimate)(float(windows.t_now_s[idx[0]]))
     pose = window_map.map_T_tracks
-    assert pose is not None
-
-    def to_map(xy: np.ndarray) -> np.ndarray:
-        return np.where(np.isnan(xy), np.nan, transform_points(pose, np.nan_to_num(xy)))
-
-    observed, future = to_map(windows.observed_xy[idx]), to_map(windows.future_xy[idx])
+    observed = in_map_frame(pose, windows.observed_xy[idx])
+    future = in_map_frame(pose, windows.future_xy[idx])
     predicted = predict_trajectories(window_map.field, observed, 1 / 3, args.horizon, k=3)
     fig, ax = plt.subplots(figsize=(8, 8))
     plot_predictions(ax, window_map.field, observed, predicted, future, extent=(-10, 10, -10, 10))

@@ -23,7 +23,7 @@ from egonemo.data.preprocess import SourceConfig, find_sequences
 from egonemo.data.sequence import Sequence as DataSequence
 from egonemo.errors import DataError
 from egonemo.field import MoDField
-from egonemo.geometry import invert
+from egonemo.geometry import invert, transform_points
 from egonemo.predict.evaluate import EvaluationResult, MethodConfig, WindowMap, evaluate
 from egonemo.predict.tracks import WindowConfig, WindowCounts, Windows, make_windows
 
@@ -66,6 +66,14 @@ class PooledWindows(NamedTuple):
     """Windows dropped because the pedestrian's current position lies outside its map."""
 
 
+def in_map_frame(map_T_tracks: np.ndarray | None, xy: np.ndarray) -> np.ndarray:
+    """Track positions ``(..., 2)`` in a map's frame; NaN padding stays NaN."""
+    if map_T_tracks is None:
+        return xy
+    moved = transform_points(map_T_tracks, np.nan_to_num(xy, nan=0.0))
+    return np.where(np.isnan(xy), np.nan, moved)
+
+
 def inside_map(pooled: PooledWindows) -> np.ndarray:
     """``(W,)`` bool: whether each window's current position lies in its map's support."""
     w = pooled.windows
@@ -76,9 +84,7 @@ def inside_map(pooled: PooledWindows) -> np.ndarray:
         field, pose = (
             (entry.field, entry.map_T_tracks) if isinstance(entry, WindowMap) else (entry, None)
         )
-        xy = w.observed_xy[rows, -1]
-        if pose is not None:
-            xy = xy @ pose[:2, :2].T + pose[:2, 3]
+        xy = in_map_frame(pose, w.observed_xy[rows, -1])
         keep[rows] = np.asarray(field.contains(xy), dtype=bool)
     return keep
 

@@ -80,7 +80,7 @@ def build_loaders(
     num_val_sequences: int,
     limit_scans: int | None,
     workers: int,
-) -> tuple[Loaders, ScanRecordDataset]:
+) -> Loaders:
     """Loaders over the cache's training split, with sanity sequences held out."""
     manifest = read_manifest(cache_dir)
     sequences = sorted(
@@ -125,7 +125,7 @@ def build_loaders(
             num_workers=workers,
             collate_fn=collate_fn,
         )
-    return Loaders(train, val, train_seqs, val_seqs, manifest_digest(cache_dir)), dataset
+    return Loaders(train, val, train_seqs, val_seqs, manifest_digest(cache_dir))
 
 
 def manifest_digest(cache_dir: Path) -> str:

@@ -126,7 +126,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> RunResult:
         progress=cfg.run.progress_bar,
     )
     exp = cfg.experiment
-    loaders, _ = build_loaders(
+    loaders = build_loaders(
         cache,
         exp,
         num_val_sequences=cfg.run.val_sequences,

@@ -311,7 +311,10 @@ def fit_floor(records: list[ScanRecord], min_speed_mps: float = 0.0) -> SpeedFlo
 def ceiling_fields(
     records: list[ScanRecord], min_speed_mps: float = MOVING_MIN_SPEED_MPS, seed: int = 0
 ) -> dict[str, CellMap]:
-    """Per location, a site map fitted in-sample to its records' moving samples (world frame)."""
+    """Per location, a site map fitted in-sample to its records' moving samples (world frame).
+
+    Locations with fewer than two moving samples get none (nothing to fit).
+    """
     by_location: dict[str, list[ScanRecord]] = {}
     for r in records:
         by_location.setdefault(location_of(r.sequence), []).append(r)
@@ -321,6 +324,29 @@ def ceiling_fields(
         if len(speed) >= 2:
             out[location] = fit_cell_map(xy, speed, heading, seed=seed)
     return out
+
+
+def score_ceiling(
+    records: list[ScanRecord],
+    heading_std_rad: float,
+    floor_log_prob: float | None = None,
+    min_speed_mps: float = MOVING_MIN_SPEED_MPS,
+    seed: int = 0,
+) -> list[ScanScore]:
+    """The in-sample ceiling's moving-sample scores: each scan under its location's site map.
+
+    A place with fewer than two moving samples in all its scans has no site map
+    (:func:`ceiling_fields`); its scans, with one moving sample at most, are left out.
+    """
+    sites = ceiling_fields(records, min_speed_mps, seed)
+
+    def site(rec: ScanRecord) -> MoDField:
+        return BaseFrameView(sites[location_of(rec.sequence)], rec.world_T_base)
+
+    mapped = [r for r in records if location_of(r.sequence) in sites]
+    return score_scans(
+        site, mapped, heading_std_rad, floor_log_prob, min_speed_mps, only_moving=True
+    )
 
 
 @dataclass(frozen=True)
@@ -408,12 +434,7 @@ def evaluate(cfg: EvaluateConfig, progress: bool = True) -> list[SplitScore]:
         score(FLOOR, lambda r: floor_all, moving_field_of=lambda r: floor_moving)
     if cfg.ceiling:
         for split, recs in by_split.items():
-            sites = ceiling_fields(recs, moving, cfg.seed)
-
-            def site(rec: ScanRecord, sites: dict[str, CellMap] = sites) -> MoDField:
-                return BaseFrameView(sites[location_of(rec.sequence)], rec.world_T_base)
-
-            scores = score_scans(site, recs, std, cfg.floor_log_prob, moving, only_moving=True)
+            scores = score_ceiling(recs, std, cfg.floor_log_prob, moving, cfg.seed)
             rows.append(summarize(CEILING, split, scores))
     if cfg.reference:
         speed = np.concatenate([r.sample_speed_mps for r in train])

@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import math
+
 import pytest
 import torch
 from torch import nn
@@ -7,7 +9,7 @@ from torch import nn
 from egonemo.mixture import SWGMM
 from egonemo.model.backbone import BEVBackbone, backbone_receptive_field, backbone_receptive_field_m
 from egonemo.model.bev import BEVGrid
-from egonemo.model.heads import FrequencyHead, MotionHead
+from egonemo.model.heads import FrequencyHead, MotionHead, mixture_raw
 from egonemo.model.occupancy import OccupancyEncoder, estimate_floor_z, occupancy_image
 
 GRID = BEVGrid()
@@ -17,8 +19,17 @@ def test_backbone_keeps_the_bev_shape() -> None:
     net = BEVBackbone(5, block_channels=(4, 6, 8), block_layers=(1, 1, 2), out_channels=7)
     out = net(torch.randn(2, 5, 100, 100))
     assert out.shape == (2, 7, 100, 100)
-    with pytest.raises(ValueError, match="multiple"):
-        net(torch.randn(1, 5, 30, 30))
+
+
+def test_backbone_pads_a_bev_that_is_not_a_multiple_of_its_stride() -> None:
+    # Stride 8 on 100 cells: the input is padded with empty cells to 104 and cropped back.
+    torch.manual_seed(0)
+    net = BEVBackbone(3, block_channels=(4, 4, 4, 4), block_layers=(1, 1, 1, 1)).eval()
+    x = torch.randn(1, 3, 100, 100)
+    out = net(x)
+    assert out.shape == (1, 64, 100, 100)
+    padded = net(torch.nn.functional.pad(x, (0, 4, 0, 4)))
+    assert torch.equal(out, padded[..., :100, :100])
 
 
 def test_receptive_field_default_is_several_metres() -> None:
@@ -48,6 +59,25 @@ def test_motion_head_starts_at_its_bias_mixture() -> None:
     # The small last layer keeps the start near SWGMM.raw_bias_init: even weights, 1 m/s.
     assert torch.allclose(mix.weights, torch.full_like(mix.weights, 1 / 3), atol=0.1)
     assert torch.allclose(mix.mean_speed, torch.ones_like(mix.mean_speed), atol=0.3)
+
+
+def test_vector_heading_is_the_angle_of_its_two_outputs() -> None:
+    # One component: logit, speed, (hx, hy) = (0, 2), log-variances, correlation → heading π/2.
+    out = torch.tensor([[0.5, 1.0, 0.0, 2.0, -1.0, -2.0, 0.3]])
+    raw = mixture_raw(out, 1, "vector")
+    assert torch.allclose(raw, torch.tensor([[0.5, 1.0, math.pi / 2, -1.0, -2.0, 0.3]]))
+    assert torch.equal(mixture_raw(raw, 1, "angle"), raw)
+
+
+def test_vector_and_angle_heads_start_at_the_same_headings() -> None:
+    bev = torch.zeros(1, 4, 100, 100)  # zero features: the output is the last layer's bias
+    xy = torch.zeros(1, 1, 2)
+    vector = SWGMM.from_raw(MotionHead(GRID, 4, (8,), 3, heading="vector")(bev, xy), 3)
+    angle = SWGMM.from_raw(MotionHead(GRID, 4, (8,), 3, heading="angle")(bev, xy), 3)
+    # Evenly spread: (k + 0.5) · 2π / 3, up to the first layer's ReLU of its own bias.
+    expected = torch.tensor([1.0, 3.0, 5.0]) * math.pi / 3
+    assert torch.allclose(angle.mean_heading[0, 0], expected, atol=0.3)
+    assert torch.allclose(vector.mean_heading[0, 0], expected, atol=0.3)
 
 
 def test_frequency_head_layout() -> None:

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
+import math
+
 import numpy as np
+import pytest
 import torch
 
 from egonemo.model.estimator import MoDEstimator
@@ -10,9 +14,12 @@ from egonemo.model.network import EgoNeMo
 from egonemo.model.presets import preset
 
 
-def test_numpy_query_equals_torch_forward() -> None:
+@pytest.mark.parametrize(("heading", "frame"), [("angle", "base"), ("vector", "geometry")])
+def test_numpy_query_equals_torch_forward(heading: str, frame: str) -> None:
     torch.manual_seed(0)
     cfg = preset("motion-gs-freq-pni")
+    head = dataclasses.replace(cfg.model.motion_head, heading=heading, frame=frame)
+    cfg = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, motion_head=head))
     model = EgoNeMo(cfg.model)
     with torch.no_grad():  # non-trivial head weights, so every layer matters
         for p in model.motion_head.parameters():
@@ -32,8 +39,13 @@ def test_numpy_query_equals_torch_forward() -> None:
         slow = model.motion(field.bev, torch.as_tensor(xy, dtype=torch.float32)[None]).reshape(
             len(xy)
         )
-    for name in ("log_weights", "mean_speed", "mean_heading", "std_speed", "std_heading", "rho"):
+    for name in ("log_weights", "mean_speed", "std_speed", "std_heading", "rho"):
         torch.testing.assert_close(getattr(fast, name), getattr(slow, name), rtol=1e-4, atol=1e-5)
+    # Headings compared on the circle. The geometry frame's φ is the angle of a bilinearly read
+    # unit-vector field, which is short where φ turns quickly: there float32 rounding of the two
+    # bilinear reads moves φ by up to ~1e-3 rad.
+    turn = torch.remainder(fast.mean_heading - slow.mean_heading + math.pi, 2 * math.pi) - math.pi
+    assert float(turn.abs().max()) < (2e-3 if frame == "geometry" else 1e-5)
 
 
 def test_predictor_fast_path_equals_the_mixture_path() -> None:

@@ -39,3 +39,12 @@ def test_empty_inputs() -> None:
     assert grid_sampling_mask(
         torch.zeros(2, 0, 2), torch.zeros(2, 0, dtype=torch.bool), 0.2
     ).shape == (2, 0)
+
+
+def test_cells_are_the_bev_cells_about_the_sensor() -> None:
+    # 0.2 m cells: [0, 0.2) and [-0.2, 0) in x are different cells, whatever the seed.
+    xy = torch.tensor([[[0.01, 0.05], [0.19, 0.15], [-0.01, 0.05], [-0.19, 0.15]]])
+    mask = torch.ones(1, 4, dtype=torch.bool)
+    for seed in range(10):
+        keep = grid_sampling_mask(xy, mask, 0.2, torch.Generator().manual_seed(seed))[0]
+        assert keep[:2].sum() == 1 and keep[2:].sum() == 1

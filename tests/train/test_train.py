@@ -264,7 +264,7 @@ def test_scan_scores_moving_samples_apart_with_their_own_field() -> None:
 
 
 def test_ceiling_fits_each_location_in_its_world_frame() -> None:
-    from egonemo.evaluate import ceiling_fields, location_of, moving_world_samples
+    from egonemo.evaluate import ceiling_fields, location_of, moving_world_samples, score_ceiling
     from egonemo.geometry import pose_from_xy_yaw
 
     rng = np.random.default_rng(0)
@@ -290,5 +290,10 @@ def test_ceiling_fits_each_location_in_its_world_frame() -> None:
     assert len(moving_world_samples([recs[0], recs[0]])[1]) == 300  # a record's copy: once
     sites = ceiling_fields(recs)
     assert list(sites) == [location_of("place-00_0")] == ["place-00"]
+    # A place walked by a single moving sample has nothing to fit: no site map.
+    lone = _record([[0.5, 0.5]], [1.3], heading=0.0, pose=np.eye(4), sequence="lone-01_0")
+    assert list(ceiling_fields([*recs, lone])) == ["place-00"]
+    scores = score_ceiling([*recs, lone], math.radians(20.0))
+    assert len(scores) == 2  # the lone place's scan is left out, not a KeyError
     modes = sites["place-00"].query(np.array([[1.5, 1.5]])).modes()
     assert abs(math.remainder(float(modes.heading_rad[0, 0]), 2 * math.pi)) < 0.1

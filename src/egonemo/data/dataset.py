@@ -1,14 +1,18 @@
 """The torch dataset of cached scan records, with the paper's augmentation and grid sampling.
 
 Records are read lazily from memory-mapped shards (:mod:`egonemo.data.cache`). Each item can be
-turned by a random azimuth about the sensor; points, motion samples (positions *and* headings)
-and the three maps turn together, so a person walking along a wall still walks along it. Points
-and samples pushed out of the 20 m square by the turn are dropped; map cells whose source lies
-outside the crop become 0 (for visibility: unseen). Grid sampling (§3.2.2) then keeps at most
-one motion sample per cell of ``grid_cell_m``, chosen afresh each epoch.
+turned by a random azimuth about the sensor with the model's
+:func:`~egonemo.model.augment.rotate_sample`: points, motion samples (positions *and* headings,
+wrapped to [0, 2π)) and the three maps turn together, so a person walking along a wall still
+walks along it. Points and samples pushed out of the 20 m square by the turn are dropped; maps
+are resampled at the nearest cell (moved, not blurred), and cells whose source lies outside the
+crop read 0 / unseen and are marked False in ``ScanItem.frequency_valid`` (the frequency losses
+leave them out). Grid sampling (§3.2.2, :func:`~egonemo.model.sampling.grid_sampling_mask`) then
+keeps at most one motion sample per cell of ``grid_cell_m``, chosen afresh each epoch.
 
-Randomness is a function of (seed, epoch, index) only, so it is reproducible with any number of
-DataLoader workers; call :meth:`ScanRecordDataset.set_epoch` at the start of each epoch.
+Randomness is a function of (seed, epoch, index) only (:func:`item_generator`), so it is
+reproducible with any number of DataLoader workers; call :meth:`ScanRecordDataset.set_epoch` at
+the start of each epoch.
 """
 
 from __future__ import annotations
@@ -20,14 +24,16 @@ from typing import NamedTuple
 
 import numpy as np
 import torch
-from scipy.ndimage import map_coordinates
 
 from egonemo.data.cache import Shard, read_manifest
-from egonemo.data.grid import BEV_CELL_M, CROP_HALF_M, CROP_SIZE_M, cell_centres, in_crop
+from egonemo.data.grid import BEV_CELL_M, BEV_CELLS, CROP_SIZE_M
 from egonemo.data.records import ScanRecord
 from egonemo.data.splits import in_split
 from egonemo.errors import DataError
-from egonemo.geometry import rotate_about_sensor
+from egonemo.model.augment import random_yaw, rotate_sample
+from egonemo.model.batch import ScanSample
+from egonemo.model.bev import BEVGrid
+from egonemo.model.sampling import grid_sampling_mask
 
 
 @dataclass(frozen=True)
@@ -70,6 +76,9 @@ class ScanItem(NamedTuple):
     """(100, 100) bool."""
     occupancy: torch.Tensor
     """(100, 100) bool."""
+    frequency_valid: torch.Tensor
+    """(100, 100) bool, False for cells without a frequency label (the corners a rotation
+    brings in from outside the crop); all True without rotation."""
     rotation_rad: float
     """The azimuth the item was turned by (0 without augmentation)."""
     sequence: str
@@ -97,6 +106,8 @@ class ScanBatch(NamedTuple):
     """(B, 100, 100) bool."""
     occupancy: torch.Tensor
     """(B, 100, 100) bool."""
+    frequency_valid: torch.Tensor
+    """(B, 100, 100) bool."""
     rotation_rad: torch.Tensor
     """(B,) float32."""
     sequences: list[str]
@@ -104,59 +115,61 @@ class ScanBatch(NamedTuple):
     """(B,) int64."""
 
 
-def rotate_map(image: np.ndarray, angle_rad: float, order: int) -> np.ndarray:
-    """A ``(100, 100)`` BEV map turned by ``angle_rad`` about the sensor (counter-clockwise).
+GRID = BEVGrid(extent_m=CROP_SIZE_M, cell_m=BEV_CELL_M)
+"""The crop and BEV grid of the records (:mod:`egonemo.data.grid`), for the model's functions."""
 
-    Output cell c takes the input at R(-angle)·c (``order`` 1: bilinear, 0: nearest); cells
-    whose source lies outside the crop get 0.
+
+def item_generator(seed: int, epoch: int, index: int) -> torch.Generator:
+    """The generator of one item's rotation and grid sampling: a function of its arguments only."""
+    state = np.random.SeedSequence([seed, epoch, index]).generate_state(1, np.uint64)[0]
+    return torch.Generator().manual_seed(int(state))
+
+
+def to_item(
+    record: ScanRecord,
+    angle_rad: float,
+    grid_cell_m: float | None,
+    generator: torch.Generator | None = None,
+) -> ScanItem:
+    """``record`` as tensors, turned by ``angle_rad`` about the sensor, then grid-sampled.
+
+    The turn is :func:`~egonemo.model.augment.rotate_sample` (none when ``angle_rad`` is 0:
+    ``frequency_valid`` is then all True). Grid sampling is
+    :func:`~egonemo.model.sampling.grid_sampling_mask` with cells of ``grid_cell_m`` metres,
+    drawing from ``generator``; ``grid_cell_m=None`` keeps every sample.
     """
-    centres = cell_centres(BEV_CELL_M)
-    source, _, _ = rotate_about_sensor(-angle_rad, points_xy=centres.reshape(-1, 2))
-    assert source is not None
-    ix = (source[:, 0] + CROP_HALF_M) / BEV_CELL_M - 0.5
-    iy = (source[:, 1] + CROP_HALF_M) / BEV_CELL_M - 0.5
-    values = map_coordinates(
-        np.asarray(image, dtype=np.float32), [iy, ix], order=order, mode="constant", cval=0.0
+    motion = np.column_stack(
+        [record.sample_xy, record.sample_speed_mps, record.sample_heading_rad]
+    )  # (M, 4)
+    sample = ScanSample(
+        points=torch.from_numpy(np.array(record.points, dtype=np.float32)),
+        motion=torch.from_numpy(np.array(motion, dtype=np.float32)),
+        frequency_score=torch.from_numpy(np.array(record.frequency, dtype=np.float32)),
+        visible=torch.from_numpy(np.array(record.visibility, dtype=bool)),
+        occupancy=torch.from_numpy(np.array(record.occupancy, dtype=np.float32))[None],
+        frequency_valid=torch.ones(BEV_CELLS, BEV_CELLS, dtype=torch.bool),
     )
-    return np.asarray(values.reshape(image.shape), dtype=image.dtype)
-
-
-def grid_sample(xy: np.ndarray, cell_m: float, rng: np.random.Generator) -> np.ndarray:
-    """Indices (sorted) of at most one sample ``(M, 2)`` per grid cell, chosen at random."""
-    if len(xy) == 0:
-        return np.zeros(0, dtype=np.int64)
-    cells = np.floor((np.asarray(xy, dtype=float) + CROP_HALF_M) / cell_m).astype(np.int64)
-    key = cells[:, 1] * (int(np.ceil(CROP_SIZE_M / cell_m)) + 2) + cells[:, 0]
-    order = rng.permutation(len(xy))
-    _, first = np.unique(key[order], return_index=True)
-    return np.sort(order[first])
-
-
-def augment(record: ScanRecord, angle_rad: float) -> ScanRecord:
-    """The record turned by ``angle_rad`` about the sensor (points, samples and maps together)."""
-    if angle_rad == 0.0:
-        return record
-    points, _, headings = rotate_about_sensor(
-        angle_rad, points_xy=record.points, headings_rad=record.sample_heading_rad
-    )
-    xy, _, _ = rotate_about_sensor(angle_rad, points_xy=record.sample_xy)
-    assert points is not None and headings is not None and xy is not None
-    keep_p, keep_s = in_crop(points), in_crop(xy)
-    return ScanRecord(
+    if angle_rad != 0.0:
+        sample = rotate_sample(sample, angle_rad, GRID)
+    motion_t = sample.motion
+    if grid_cell_m is not None:
+        everything = torch.ones(1, len(motion_t), dtype=torch.bool)
+        keep = grid_sampling_mask(motion_t[None, :, :2], everything, grid_cell_m, generator)
+        motion_t = motion_t[keep[0]]
+    assert sample.frequency_score is not None and sample.visible is not None
+    assert sample.occupancy is not None and sample.frequency_valid is not None
+    return ScanItem(
+        points=sample.points,
+        sample_xy=motion_t[:, :2].contiguous(),
+        sample_speed_mps=motion_t[:, 2].contiguous(),
+        sample_heading_rad=motion_t[:, 3].contiguous(),
+        frequency=sample.frequency_score,
+        visibility=sample.visible,
+        occupancy=sample.occupancy[0] > 0,
+        frequency_valid=sample.frequency_valid,
+        rotation_rad=angle_rad,
         sequence=record.sequence,
         frame_id=record.frame_id,
-        t_s=record.t_s,
-        world_T_base=record.world_T_base,
-        points=points[keep_p].astype(np.float32),
-        sample_xy=xy[keep_s].astype(np.float32),
-        sample_speed_mps=np.asarray(record.sample_speed_mps)[keep_s],
-        sample_heading_rad=headings[keep_s].astype(np.float32),
-        sample_t_s=np.asarray(record.sample_t_s)[keep_s],
-        sample_track_id=np.asarray(record.sample_track_id)[keep_s],
-        frequency=rotate_map(np.asarray(record.frequency), angle_rad, order=1),
-        visibility=rotate_map(np.asarray(record.visibility), angle_rad, order=0),
-        occupancy=rotate_map(np.asarray(record.occupancy), angle_rad, order=0),
-        ground_z_m=record.ground_z_m,
     )
 
 
@@ -197,26 +210,10 @@ class ScanRecordDataset(torch.utils.data.Dataset[ScanItem]):
         return self._shards[shard_id].record(j)
 
     def __getitem__(self, index: int) -> ScanItem:
-        rng = np.random.default_rng([self.cfg.seed, self.epoch, index])
-        angle = float(rng.uniform(0.0, 2 * np.pi)) if self.cfg.random_rotation else 0.0
-        r = augment(self.record(index), angle)
-        keep = (
-            grid_sample(r.sample_xy, self.cfg.grid_cell_m, rng)
-            if self.cfg.grid_sampling
-            else np.arange(len(r.sample_xy))
-        )
-        return ScanItem(
-            points=torch.from_numpy(np.array(r.points, dtype=np.float32)),
-            sample_xy=torch.from_numpy(np.array(r.sample_xy[keep], dtype=np.float32)),
-            sample_speed_mps=torch.from_numpy(np.array(r.sample_speed_mps[keep], np.float32)),
-            sample_heading_rad=torch.from_numpy(np.array(r.sample_heading_rad[keep], np.float32)),
-            frequency=torch.from_numpy(np.array(r.frequency, dtype=np.float32)),
-            visibility=torch.from_numpy(np.array(r.visibility, dtype=bool)),
-            occupancy=torch.from_numpy(np.array(r.occupancy, dtype=bool)),
-            rotation_rad=angle,
-            sequence=r.sequence,
-            frame_id=r.frame_id,
-        )
+        generator = item_generator(self.cfg.seed, self.epoch, index)
+        angle = random_yaw(generator) if self.cfg.random_rotation else 0.0
+        cell_m = self.cfg.grid_cell_m if self.cfg.grid_sampling else None
+        return to_item(self.record(index), angle, cell_m, generator)
 
 
 def collate_scans(items: Sequence[ScanItem]) -> ScanBatch:
@@ -235,6 +232,7 @@ def collate_scans(items: Sequence[ScanItem]) -> ScanBatch:
         frequency=torch.stack([it.frequency for it in items]),
         visibility=torch.stack([it.visibility for it in items]),
         occupancy=torch.stack([it.occupancy for it in items]),
+        frequency_valid=torch.stack([it.frequency_valid for it in items]),
         rotation_rad=torch.tensor([it.rotation_rad for it in items], dtype=torch.float32),
         sequences=[it.sequence for it in items],
         frame_ids=torch.tensor([it.frame_id for it in items], dtype=torch.int64),

@@ -1,11 +1,13 @@
 """Random azimuth rotation of a training scan and its targets (the paper's augmentation).
 
-The scan, the motion samples and the BEV target maps are rotated together about the
-sensor's vertical axis by a yaw ψ: points and sample positions by R(ψ), headings by +ψ, and
-each target map is resampled at the rotated cell centres (nearest cell, so the sets the losses
-build, s > 0 and m = 0, are moved, not blurred). Cells whose source lies outside the original
-crop (the corners, for angles that are not multiples of 90°) have no label: they are marked
-in ``frequency_valid`` and the frequency losses leave them out.
+The one implementation, used by the training dataset (:mod:`egonemo.data.dataset`) and by
+your own loop alike. The scan, the motion samples and the BEV target maps are rotated together
+about the sensor's vertical axis by a yaw ψ: points and sample positions by R(ψ), headings by
++ψ (wrapped to [0, 2π)), and each map is resampled at the rotated cell centres (nearest cell, so
+the sets the losses build, s > 0 and m = 0, are moved, not blurred). Points and samples that the
+turn pushes out of the crop are dropped. Map cells whose source lies outside the original crop
+(the corners, for angles that are not multiples of 90°) have no label: they read 0 / False and
+are marked False in ``frequency_valid``, which the frequency losses leave out.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from egonemo.model.bev import BEVGrid
 
 
 def random_yaw(generator: torch.Generator) -> float:
-    """A yaw drawn uniformly from [0, 2π)."""
+    """A yaw in radians drawn uniformly from [0, 2π) (one draw from ``generator``)."""
     return float(torch.rand((), generator=generator, dtype=torch.float64)) * 2 * math.pi
 
 
@@ -33,7 +35,12 @@ def _rotate_xy(xy: Tensor, yaw_rad: float) -> Tensor:
 
 
 def rotate_sample(sample: ScanSample, yaw_rad: float, grid: BEVGrid) -> ScanSample:
-    """``sample`` seen by a sensor turned by −``yaw_rad`` (everything rotates by +yaw)."""
+    """``sample`` seen by a sensor turned by −``yaw_rad`` (everything rotates by +yaw).
+
+    Points ``(N, 3|4)`` and motion samples ``(M, 4)`` keep their order, less those outside
+    ``grid``'s crop after the turn. Maps ``(..., H, W)`` of any dtype are resampled (nearest
+    cell); ``frequency_valid`` ``(H, W)`` is set whenever the sample has a frequency score.
+    """
     points = sample.points.clone()
     points[:, :2] = _rotate_xy(sample.points[:, :2], yaw_rad)
     motion = sample.motion.clone()
@@ -53,8 +60,8 @@ def rotate_sample(sample: ScanSample, yaw_rad: float, grid: BEVGrid) -> ScanSamp
 
     valid = inside if sample.frequency_valid is None else resample(sample.frequency_valid, False)
     return ScanSample(
-        points=points,
-        motion=motion,
+        points=points[grid.contains(points[:, :2])],
+        motion=motion[grid.contains(motion[:, :2])],
         frequency_score=resample(sample.frequency_score, 0.0),
         visible=resample(sample.visible, False),
         occupancy=resample(sample.occupancy, 0.0),

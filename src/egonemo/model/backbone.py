@@ -68,18 +68,21 @@ class BEVBackbone(nn.Module):
         self.stride = 2 ** (len(block_layers) - 1)
 
     def forward(self, x: Tensor) -> Tensor:
-        """``(B, C_in, H, W)`` → ``(B, C_out, H, W)``; H and W must be multiples of the stride."""
-        if x.shape[-1] % self.stride or x.shape[-2] % self.stride:
-            raise ValueError(
-                f"BEV size {tuple(x.shape[-2:])} is not a multiple of the backbone's coarsest "
-                f"stride {self.stride}"
-            )
+        """``(B, C_in, H, W)`` → ``(B, C_out, H, W)``.
+
+        A BEV whose size is not a multiple of the coarsest stride (100 cells and stride 8) is
+        padded with empty cells on its high sides and the output cropped back.
+        """
+        h, w = x.shape[-2:]
+        pad_h, pad_w = -h % self.stride, -w % self.stride
+        if pad_h or pad_w:
+            x = nn.functional.pad(x, (0, pad_w, 0, pad_h))
         outs = []
         for block, up in zip(self.blocks, self.ups, strict=True):
             x = block(x)  # (B, c_i, H / 2^i, W / 2^i)
             outs.append(up(x))  # (B, up_channels, H, W)
-        fused: Tensor = self.fuse(torch.cat(outs, dim=1))  # (B, C_out, H, W)
-        return fused
+        fused: Tensor = self.fuse(torch.cat(outs, dim=1))  # (B, C_out, H', W')
+        return fused[..., :h, :w]
 
 
 def backbone_receptive_field(block_layers: Sequence[int]) -> int:

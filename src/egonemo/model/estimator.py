@@ -37,6 +37,7 @@ from egonemo.errors import EgonemoError
 from egonemo.field import mixture_log_prob
 from egonemo.mixture import SWGMM
 from egonemo.model.bev import BEVGrid, bilinear_sample
+from egonemo.model.heads import mixture_raw
 from egonemo.model.network import EgoNeMo
 from egonemo.model.presets import EgoNeMoConfig
 
@@ -224,16 +225,18 @@ class _FastMotionHead:
         linears = [m for m in model.motion_head.mlp if isinstance(m, torch.nn.Linear)]
         self.layers = [(m.weight.detach().T.contiguous(), m.bias.detach()) for m in linears]
         self.k = model.num_components
+        self.head = model.motion_head
 
     def arrays(self, xy: np.ndarray) -> tuple[np.ndarray, ...]:
         """The mixture parameters at ``xy (M, 2)`` as float64 ``(M, K)`` arrays."""
         feats = _bilinear_rows(self.table, xy.astype(np.float32), self.n, self.half, self.cell)
-        h = torch.from_numpy(feats)  # (M, C)
+        h, frame_rad = self.head.split(torch.from_numpy(feats))  # (M, C'), (M,) or None
         for i, (weight_t, bias) in enumerate(self.layers):
             h = torch.addmm(bias, h, weight_t)
             if i < len(self.layers) - 1:
                 h.relu_()
-        return _raw_to_parameters(h.numpy(), self.k)
+        raw = mixture_raw(h, self.k, self.head.heading, frame_rad)
+        return _raw_to_parameters(raw.numpy(), self.k)
 
     def query(self, xy: np.ndarray) -> SWGMM:
         log_w, speed, heading, std_s, std_a, rho = self.arrays(xy)

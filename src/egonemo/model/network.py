@@ -19,6 +19,7 @@ from egonemo.mixture import SWGMM
 from egonemo.model.backbone import BEVBackbone
 from egonemo.model.batch import Batch
 from egonemo.model.bev import bilinear_sample
+from egonemo.model.frame import FRAME_CHANNELS, FRAME_VECTOR_CHANNELS, local_frame
 from egonemo.model.heads import FrequencyHead, MotionHead
 from egonemo.model.losses import frequency_loss, heading_bin_cross_entropy, motion_nll
 from egonemo.model.occupancy import OccupancyEncoder, occupancy_image
@@ -39,6 +40,9 @@ class Outputs(NamedTuple):
     """``(B, H, W)`` q (the score is σ(q)); None for a model without a frequency head."""
     heading_logits: Tensor | None = None
     """``(B, M, bins)`` the auxiliary heading classifier's logits, when the model has one."""
+    frame_rad: Tensor | None = None
+    """``(B, M)`` the geometry frame φ at the motion samples (auxiliary headings are relative
+    to it), when the model has a frame and an auxiliary classifier."""
 
 
 class Losses(NamedTuple):
@@ -82,11 +86,23 @@ class EgoNeMo(nn.Module):
             bb.bn_momentum,
         )
         mh = cfg.motion_head
+        self.feature_channels = bb.out_channels
+        """Channels of the learnt BEV features; a geometry frame's channels follow them."""
+        frame = mh.frame == "geometry"
+        read = bb.out_channels + (FRAME_CHANNELS if frame else 0)
         self.motion_head = MotionHead(
-            cfg.grid, bb.out_channels, mh.hidden, mh.num_components, mh.init_mean_speed_mps
+            cfg.grid,
+            read,
+            mh.hidden,
+            mh.num_components,
+            mh.init_mean_speed_mps,
+            mh.heading,
+            frame,
         )
         self.heading_aux = (
-            nn.Linear(bb.out_channels, mh.heading_aux_bins) if mh.heading_aux_bins > 0 else None
+            nn.Linear(read - (FRAME_VECTOR_CHANNELS if frame else 0), mh.heading_aux_bins)
+            if mh.heading_aux_bins > 0
+            else None
         )
         fh = cfg.frequency_head
         self.frequency_head = (
@@ -121,7 +137,26 @@ class EgoNeMo(nn.Module):
                 inputs, self.grid, occ.band_above_floor_m, occ.floor_quantile
             )  # (B, 1, H, W)
             pseudo = self.occupancy_encoder(image.to(next(self.parameters()).device))
-        return self.backbone(pseudo)  # type: ignore[no-any-return]
+        features: Tensor = self.backbone(pseudo)
+        if self.cfg.motion_head.frame == "base":
+            return features
+        return torch.cat([features, self.geometry_frame(inputs, features.device)], dim=1)
+
+    def geometry_frame(self, inputs: Sequence[Tensor] | Tensor, device: torch.device) -> Tensor:
+        """The local frame ``(B, 7, H, W)`` of the scans' occupancy (:mod:`egonemo.model.frame`).
+
+        From the occupancy image an occupancy model reads, or built from the points the same
+        way (points 0.3–2 m above the scan's floor).
+        """
+        if isinstance(inputs, Tensor):
+            image = inputs
+        else:
+            occ = self.cfg.occupancy
+            image = occupancy_image(inputs, self.grid, occ.band_above_floor_m, occ.floor_quantile)
+        mh = self.cfg.motion_head
+        return local_frame(
+            image.to(device), self.grid.cell_m, mh.frame_axis_sigma_m, mh.frame_moment_sigma_m
+        )
 
     def motion(self, bev: Tensor, xy: Tensor, mask: Tensor | None = None) -> SWGMM:
         """Mixtures with batch shape ``(B, M)`` at positions ``xy (B, M, 2)``.
@@ -137,7 +172,7 @@ class EgoNeMo(nn.Module):
         """Frequency logits q ``(B, H, W)``."""
         if self.frequency_head is None:
             raise ValueError("this model has no frequency head (it was built for 'motion')")
-        return self.frequency_head(bev)  # type: ignore[no-any-return]
+        return self.frequency_head(bev[:, : self.feature_channels])  # type: ignore[no-any-return]
 
     def frequency(self, bev: Tensor) -> Tensor:
         """Frequency scores σ(q) ``(B, H, W)`` in [0, 1]."""
@@ -155,11 +190,12 @@ class EgoNeMo(nn.Module):
         bev = self.encode(inputs)
         mixture = self.motion(bev, batch.motion_xy, batch.motion_mask)
         logits = None if self.frequency_head is None else self.frequency_logits(bev)
-        heading_logits = None
+        heading_logits, frame_rad = None, None
         if self.heading_aux is not None:
             xy = torch.where(batch.motion_mask[..., None], batch.motion_xy, 0.0)
-            heading_logits = self.heading_aux(bilinear_sample(bev, xy, self.grid))
-        return Outputs(bev, mixture, logits, heading_logits)
+            inputs, frame_rad = self.motion_head.split(bilinear_sample(bev, xy, self.grid))
+            heading_logits = self.heading_aux(inputs)
+        return Outputs(bev, mixture, logits, heading_logits, frame_rad)
 
     def compute_losses(self, outputs: Outputs, targets: Batch, cfg: LossConfig) -> Losses:
         """The preset's losses of ``outputs`` against the targets held by ``targets``."""
@@ -191,9 +227,12 @@ class EgoNeMo(nn.Module):
                 raise ValueError(
                     "loss.heading_aux_weight needs model.motion_head.heading_aux_bins > 0"
                 )
+            heading = targets.motion_heading_rad
+            if outputs.frame_rad is not None:  # the classifier sees the frame's invariants only
+                heading = heading - outputs.frame_rad
             aux = heading_bin_cross_entropy(
                 outputs.heading_logits,
-                targets.motion_heading_rad,
+                heading,
                 targets.motion_mask & (targets.motion_speed_mps >= MOVING_MIN_SPEED_MPS),
             )
             total = total + cfg.heading_aux_weight * aux

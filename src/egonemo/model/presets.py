@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from egonemo.model.bev import BEVGrid
+from egonemo.model.heads import HeadingParam
 from egonemo.model.losses import FrequencyLossKind
 
 InputKind = Literal["points", "occupancy"]
@@ -81,6 +82,17 @@ class MotionHeadConfig:
     """K, the mixture components per position (the paper's 3)."""
     init_mean_speed_mps: float = 1.0
     """Mean speed every component starts at (walking pace; not in the paper)."""
+    heading: HeadingParam = "angle"
+    """Mean headings from raw angles (``angle``, the paper's NeMo-map head) or from 2-vectors
+    (``vector``, a deviation from the paper: continuous where a raw angle jumps at 2π)."""
+    frame: Literal["base", "geometry"] = "base"
+    """Headings in the base frame (``base``, the paper) or relative to a local frame read off
+    the scan's occupancy (``geometry``: structure-tensor axis oriented by the local mass of
+    structure, :mod:`egonemo.model.frame`; a deviation from the paper)."""
+    frame_axis_sigma_m: float = 1.0
+    """Gaussian scale of the geometry frame's structure tensor."""
+    frame_moment_sigma_m: float = 1.5
+    """Gaussian scale of the occupancy moment that orients the geometry frame."""
     heading_aux_bins: int = 0
     """Bins of an auxiliary heading classifier on the same BEV features (0: none, the paper's
     head; a deviation from the paper, trained by ``loss.heading_aux_weight``)."""
@@ -149,6 +161,21 @@ class OptimConfig:
     """Scans per batch."""
     epochs: int = 100
     """Training epochs."""
+    schedule: Literal["constant", "cosine"] = "constant"
+    """Learning rate over the run: ``constant`` (the paper states no schedule) or ``cosine``
+    decay to ``lr_final_fraction · lr`` at the last step."""
+    warmup_steps: int = 0
+    """Steps of linear warm-up from 0 to ``lr`` (0: none)."""
+    lr_final_fraction: float = 0.05
+    """Where the cosine schedule ends, as a fraction of ``lr``."""
+
+    def __post_init__(self) -> None:
+        if self.warmup_steps < 0:
+            raise ValueError(f"optim.warmup_steps must be >= 0, got {self.warmup_steps}")
+        if not 0.0 <= self.lr_final_fraction <= 1.0:
+            raise ValueError(
+                f"optim.lr_final_fraction must be in [0, 1], got {self.lr_final_fraction}"
+            )
 
 
 @dataclass(frozen=True)

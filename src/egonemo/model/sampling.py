@@ -1,8 +1,12 @@
 """Grid sampling (GS, paper §3.2): at most one motion sample per spatial cell per scan.
 
 Slow and standing pedestrians leave many samples at the same spot; GS keeps one random sample
-per occupied cell so that each place counts once. Drawn afresh each step from an explicit
-generator: every sample gets a uniform key and the smallest key of each (scan, cell) wins.
+per occupied cell so that each place counts once. The one implementation: the training dataset
+(:mod:`egonemo.data.dataset`) calls it on each item as a one-scan batch, and
+:meth:`egonemo.model.network.EgoNeMo.training_losses` on a whole batch. Cells are
+``floor(xy / cell_m)`` about the sensor (the BEV cells when ``cell_m`` divides the 10 m half
+crop). Drawn from an explicit generator, so the choice is reproducible from its seed: every
+sample gets a uniform key and the smallest key of each (scan, cell) wins.
 """
 
 from __future__ import annotations
@@ -14,7 +18,10 @@ from torch import Tensor
 def grid_sampling_mask(
     xy: Tensor, mask: Tensor, cell_m: float, generator: torch.Generator | None = None
 ) -> Tensor:
-    """The samples GS keeps: ``xy (B, M, 2)``, ``mask (B, M)`` → ``(B, M)`` bool ⊆ ``mask``."""
+    """The samples GS keeps: ``xy (B, M, 2)`` m, ``mask (B, M)`` → ``(B, M)`` bool ⊆ ``mask``.
+
+    Draws one uniform number per sample in ``mask`` from ``generator`` (CPU), in order.
+    """
     b, m = mask.shape
     if m == 0:
         return mask.clone()

@@ -26,7 +26,7 @@ from egonemo.model.presets import EgoNeMoConfig
 
 
 def to_sample(item: ScanItem) -> ScanSample:
-    """A dataset item as the model's per-scan record.
+    """A dataset item as the model's per-scan record (with the item's ``frequency_valid``).
 
     The occupancy image is left out: an occupancy-input model builds it from the points, the
     same way as at inference (the cached per-sequence image would not match what a deployed
@@ -46,6 +46,7 @@ def to_sample(item: ScanItem) -> ScanSample:
         motion=motion,
         frequency_score=item.frequency,
         visible=item.visibility,
+        frequency_valid=item.frequency_valid,
     )
 
 

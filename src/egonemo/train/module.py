@@ -8,6 +8,8 @@ metadata (resolved config, seed, data manifest hash) inside every Lightning chec
 
 from __future__ import annotations
 
+import math
+from functools import partial
 from typing import Any
 
 import lightning.pytorch as pl
@@ -22,6 +24,23 @@ from egonemo.yardsticks import MOVING_MIN_SPEED_MPS
 
 #: The logged validation number ``best.ckpt`` is chosen by.
 VAL_MOVING_NLL = "val/nll_moving"
+
+
+def lr_factor(
+    step: int, *, total_steps: int, warmup_steps: int, cosine: bool, final_fraction: float
+) -> float:
+    """The learning rate at optimiser step ``step`` as a fraction of the configured one.
+
+    Linear warm-up over the first ``warmup_steps`` (from 1/warmup_steps at step 0), then either
+    constant or a cosine from 1 to ``final_fraction`` at ``total_steps - 1``.
+    """
+    if step < warmup_steps:
+        return (step + 1) / warmup_steps
+    if not cosine:
+        return 1.0
+    span = max(total_steps - 1 - warmup_steps, 1)
+    progress = min((step - warmup_steps) / span, 1.0)
+    return final_fraction + (1 - final_fraction) * 0.5 * (1 + math.cos(math.pi * progress))
 
 
 class EgoNeMoModule(pl.LightningModule):
@@ -103,9 +122,21 @@ class EgoNeMoModule(pl.LightningModule):
             value = self.trainer.callback_metrics.get("val/nll", torch.tensor(float("inf")))
         self.log(VAL_MOVING_NLL, value, prog_bar=True, sync_dist=True)
 
-    def configure_optimizers(self) -> torch.optim.Optimizer:
+    def configure_optimizers(self) -> Any:
         optim = self.config.optim
-        return torch.optim.AdamW(self.parameters(), lr=optim.lr, weight_decay=optim.weight_decay)
+        opt = torch.optim.AdamW(self.parameters(), lr=optim.lr, weight_decay=optim.weight_decay)
+        if optim.schedule == "constant" and optim.warmup_steps == 0:
+            return opt
+        total = max(int(self.trainer.estimated_stepping_batches), 1)
+        factor = partial(
+            lr_factor,
+            total_steps=total,
+            warmup_steps=optim.warmup_steps,
+            cosine=optim.schedule == "cosine",
+            final_fraction=optim.lr_final_fraction,
+        )
+        scheduler = torch.optim.lr_scheduler.LambdaLR(opt, factor)
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         checkpoint["egonemo"] = {

@@ -1,7 +1,7 @@
 """Training throughput of the EgoNeMo network on this CPU, against its fp32 GEMM floor.
 
-    PYTHONPATH=src python benchmarks/bench_train.py [--models paper demo lean] [--threads 1 2]
-        [--batch 8] [--steps 6] [--cache CACHE_DIR] [--channels-last] [--compile] [--profile]
+    PYTHONPATH=src python benchmarks/bench_train.py [--models paper paper-bf16 demo-v1 demo-fp32
+        demo] [--threads 1 2] [--batch 8] [--steps 6] [--cache CACHE_DIR] [--compile] [--profile]
 
 One training step is what ``EgoNeMoModule.training_step`` plus Lightning's optimiser loop do:
 ``zero_grad``, ``EgoNeMo.forward`` (model in train mode), ``EgoNeMo.compute_losses`` (motion
@@ -10,10 +10,15 @@ Models (all from the ``motion-gs-freq-pni`` preset, each with the auxiliary head
 the training runs: ``experiment.model.motion_head.heading_aux_bins=8`` and
 ``experiment.loss.heading_aux_weight=1.0``):
 
-* ``paper``: the preset's full-size defaults (backbone 64-128-256, layers 3-5-5);
-* ``demo``: with ``egonemo.demo.DEMO_MODEL`` (the demo's narrow network);
-* ``lean``: demo plus a 4-block backbone 32-64-64-64 with layers 1-2-2-2 and 16 up channels
-  (stride 8: the 100-cell BEV is padded to 104 inside the backbone; receptive field 45 cells).
+* ``paper``: the preset's full-size defaults (backbone 64-128-256, layers 3-5-5), float32;
+  ``paper-bf16`` the same with ``model.precision=bfloat16``;
+* ``demo``: with ``egonemo.demo.DEMO_MODEL``, the demo's narrow network and CPU recipe (a
+  4-block backbone 32-64-64-64 with layers 1-2-2-2 and 16 up channels, stride 8, receptive
+  field 45 cells; bfloat16); ``demo-fp32`` the same in float32;
+* ``demo-v1``: the demo's earlier network (3 blocks 32-64-64 of 2 convs, 32 up channels),
+  float32.
+
+Every model's convolutions run channels-last (``EgoNeMo`` sets it).
 
 Input: with ``--cache``, real records of a preprocessed cache (``ScanRecordDataset`` with the
 default ``DatasetConfig``: random rotation and grid sampling, then ``model_collate``); the
@@ -67,15 +72,24 @@ HEADING_AUX = (
     "experiment.loss.heading_aux_weight=1.0",
 )
 
-#: Demo plus a 4-block backbone (stride 8, receptive field 45 cells = 9 m at 0.2 m).
-LEAN = (
-    *DEMO_MODEL,
-    "experiment.model.backbone.block_channels=[32, 64, 64, 64]",
-    "experiment.model.backbone.block_layers=[1, 2, 2, 2]",
-    "experiment.model.backbone.up_channels=16",
+#: The demo's network and recipe in float32 (the 4-block backbone, vector headings...).
+DEMO_FP32 = (*DEMO_MODEL, "experiment.model.precision=float32")
+
+#: The demo's earlier network: 3 blocks of 2 convs (32-64-64, 32 up channels), float32.
+DEMO_V1 = (
+    *DEMO_FP32,
+    "experiment.model.backbone.block_channels=[32, 64, 64]",
+    "experiment.model.backbone.block_layers=[2, 2, 2]",
+    "experiment.model.backbone.up_channels=32",
 )
 
-MODELS: dict[str, tuple[str, ...]] = {"paper": (), "demo": DEMO_MODEL, "lean": LEAN}
+MODELS: dict[str, tuple[str, ...]] = {
+    "paper": (),
+    "paper-bf16": ("experiment.model.precision=bfloat16",),
+    "demo-v1": DEMO_V1,
+    "demo-fp32": DEMO_FP32,
+    "demo": DEMO_MODEL,
+}
 """Model name → ``--set`` overrides on top of the preset (plus :data:`HEADING_AUX`)."""
 
 WARMUP_STEPS = 2

@@ -31,6 +31,13 @@ def test_console_script_info() -> None:
     assert "cache dir" in result.stdout and "numba" in result.stdout
 
 
+def test_python_dash_m_is_the_console_script() -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", "egonemo", "--version"], capture_output=True, text=True, check=False
+    )
+    assert done.returncode == 0 and re.match(r"egonemo \d", done.stdout)
+
+
 def test_print_config_and_bad_override(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit):
         cli.main(["demo", "--quick", "--set", "seed=5", "--print-config"])

@@ -54,3 +54,17 @@ def test_quick_demo_beats_the_reference_on_unknown_locations(
         assert all(math.isfinite(float(c)) for c in line.strip("|").split("|")[1:])
     assert "report:" in printed and "test_unknown" in printed
     assert "egonemo train --config" in md
+
+
+def test_committed_cpu_recipe_is_the_demos() -> None:
+    from pathlib import Path
+
+    from egonemo.config import load_config
+    from egonemo.demo import DEMO_MODEL
+    from egonemo.train.run import TrainConfig, resolve_train_config
+
+    committed = load_config(TrainConfig, Path(__file__).parents[1] / "configs" / "cpu-recipe.yaml")
+    demo = resolve_train_config(
+        "motion-gs-freq-pni", "points", None, [*DEMO_MODEL, "experiment.optim.epochs=5"]
+    )
+    assert committed.experiment == demo.experiment

@@ -46,7 +46,7 @@ class DemoConfig:
     workers: int = 2
     """Processes for simulating and preprocessing."""
     epochs: int | None = None
-    """Training epochs per model (default: 5 quick, 8 full)."""
+    """Training epochs per model (default: 5)."""
     device: str = "auto"
     """Device for estimation: auto, cpu, cuda."""
 
@@ -65,25 +65,35 @@ class DemoProfile(NamedTuple):
 
 # Locations take the families in turn. The quick world keeps to six families (two locations
 # each) so that both kinds of unknown place exist in it: cafe and doorway are held out
-# whole, and one more location of a trained family is new. The full world has every family;
-# the first five get two locations, so it holds out cafe and doorway whole and three new
-# places of corridor, junction, lobby or plaza. Many short sequences at many places beat few
-# long ones: generalising to a new layout needs many layouts to learn from.
+# whole, and one more location of a trained family is new. The full world has every family at
+# 80 places (5–6 each): cafe and doorway are held out whole, a fifth of the other places are
+# new, and the rest train. Many short sequences at many places beat few long ones:
+# generalising to a new layout needs many layouts to learn from (a model of 16 places
+# memorises them).
 QUICK_FAMILIES = ("corridor", "junction", "lobby", "cafe", "plaza", "doorway")
 QUICK = DemoProfile(12, 2, 16.0, 0.4, 30, 5, (6, 12))
-FULL = DemoProfile(20, 2, 24.0, 0.2986, 45, 8, (12, 24))
+FULL = DemoProfile(80, 2, 16.0, 0.2986, 45, 5, (12, 24))
 
-#: Narrower than the paper's network (documented in the report) so training fits on a CPU.
+#: Narrower than the paper's network (documented in the report) so training fits on a CPU: a
+#: 4-block backbone down to stride 8 (9 m receptive field, fewer FLOPs than 3 blocks of 2
+#: convs), bfloat16 convolutions, and the training recipe of docs/model.md ("Learning
+#: heading"): vector headings, the auxiliary heading loss, warm-up and cosine decay.
 DEMO_MODEL = (
     "experiment.model.pillars.channels=32",
-    "experiment.model.backbone.block_channels=[32, 64, 64]",
-    "experiment.model.backbone.block_layers=[2, 2, 2]",
-    "experiment.model.backbone.up_channels=32",
+    "experiment.model.backbone.block_channels=[32, 64, 64, 64]",
+    "experiment.model.backbone.block_layers=[1, 2, 2, 2]",
+    "experiment.model.backbone.up_channels=16",
     "experiment.model.backbone.out_channels=32",
     "experiment.model.frequency_head.channels=[32, 32, 32]",
     "experiment.model.pillars.bn_momentum=0.1",
     "experiment.model.backbone.bn_momentum=0.1",
+    "experiment.model.precision=bfloat16",
+    "experiment.model.motion_head.heading=vector",
+    "experiment.model.motion_head.heading_aux_bins=8",
+    "experiment.loss.heading_aux_weight=1.0",
     "experiment.optim.lr=0.005",
+    "experiment.optim.schedule=cosine",
+    "experiment.optim.warmup_steps=100",
 )
 
 MODELS = {"ours": "motion-gs-freq-pni", "motion": "motion"}

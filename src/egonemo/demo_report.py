@@ -167,10 +167,11 @@ def write_report(
     rep.paragraph(
         "Each map is estimated from one scan alone. The networks are narrower than the paper's "
         f"and trained for {cfg.epochs or profile.epochs} epochs at a learning rate of 5e-3 "
-        "(the paper: 100 epochs at 1e-3) so that the demo runs on a laptop CPU; at 1e-3 to "
-        "2e-3 the heading distributions stay nearly uniform for this many steps. The paper's "
-        "full-size presets are `egonemo train --preset ...` without the overrides in the "
-        "configs below."
+        "with warm-up and cosine decay (the paper: 100 epochs at 1e-3) so that the demo runs "
+        "on a laptop CPU, with the CPU recipe of docs/model.md: mean headings from 2-vectors, "
+        "an auxiliary heading-bin loss, bfloat16 convolutions (deviations from the paper that "
+        "help the motion head learn direction in few steps). The paper's full-size presets are "
+        "`egonemo train --preset ...` without the overrides in the configs below."
     )
 
     rep.heading("Negative log-likelihood (the paper's protocol) against a floor and a ceiling")

@@ -384,6 +384,13 @@ class EvaluateConfig:
     """Seed of the reference fit and its sample subset."""
     names: tuple[str, ...] = field(default_factory=tuple)
     """Method names for the checkpoints (default: the run folder's name)."""
+    scan_every: int = 1
+    """Score every n-th scan of each test split (1: all). Scans of a sequence see the same
+    people from nearby poses, so a quick look at a large split can take every 3rd."""
+
+    def __post_init__(self) -> None:
+        if self.scan_every < 1:
+            raise ValueError(f"scan_every must be >= 1, got {self.scan_every}")
 
 
 def method_name(checkpoint: Path) -> str:
@@ -411,7 +418,7 @@ def evaluate(cfg: EvaluateConfig, progress: bool = True) -> list[SplitScore]:
     by_split: dict[str, list[ScanRecord]] = {}
     for split in cfg.splits:
         try:
-            recs = records(split)
+            recs = records(split)[:: cfg.scan_every]
         except EgonemoError:
             recs = []
         if recs:

@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import pytest
 
-from egonemo.train.module import lr_factor
+from egonemo.train.module import aux_weight_at, lr_factor
 
 
 def test_warm_up_is_linear_then_cosine_reaches_the_final_fraction() -> None:
@@ -22,3 +22,8 @@ def test_constant_after_warm_up() -> None:
         for step in (0, 3, 99)
     ]
     assert got == pytest.approx([0.25, 1.0, 1.0])
+
+
+def test_auxiliary_weight_fades_to_zero_when_it_only_warms_up() -> None:
+    assert [aux_weight_at(s, 2.0, 4) for s in (0, 1, 4, 9)] == pytest.approx([2.0, 1.5, 0.0, 0.0])
+    assert aux_weight_at(1000, 2.0, 0) == 2.0  # no fade: the weight throughout

@@ -184,6 +184,18 @@ def test_evaluate_scores_model_and_reference(dataset: Path, tmp_path: Path) -> N
     assert floor.heading_std_moving_deg == pytest.approx(360 / math.sqrt(12))
     table = format_table(rows)
     assert "| test_unknown | position-agnostic reference |" in table and "moving NLL" in table
+    every = evaluate(
+        EvaluateConfig(
+            checkpoints=(str(result.best_checkpoint),),
+            data=str(out / "cache"),
+            splits=("test_unknown",),
+            reference=False,
+            ceiling=False,
+            scan_every=2,
+        ),
+        progress=False,
+    )
+    assert [r.num_scans for r in every] == [2, 2]  # scans 0 and 2 of 4
 
 
 def _record(
@@ -297,3 +309,41 @@ def test_ceiling_fits_each_location_in_its_world_frame() -> None:
     assert len(scores) == 2  # the lone place's scan is left out, not a KeyError
     modes = sites["place-00"].query(np.array([[1.5, 1.5]])).modes()
     assert abs(math.remainder(float(modes.heading_rad[0, 0]), 2 * math.pi)) < 0.1
+
+
+def test_ema_of_weights_is_what_the_checkpoints_hold(dataset: Path, tmp_path: Path) -> None:
+    import lightning.pytorch as pl
+
+    from egonemo.train.module import EgoNeMoModule
+
+    def run(decay: float, name: str) -> dict[str, torch.Tensor]:
+        cfg = resolve_train_config(
+            "motion",
+            "points",
+            None,
+            [
+                *TINY,
+                f"run.data={dataset}",
+                f"run.out={tmp_path / name}",
+                "run.max_epochs=3",
+                f"experiment.optim.ema_decay={decay}",
+            ],
+        )
+        result = train(cfg)
+        assert result.best_checkpoint is not None
+        ckpt = torch.load(result.best_checkpoint, map_location="cpu", weights_only=True)
+        assert ("current_model_state" in ckpt) == (decay > 0)  # the raw weights kept beside
+        return {k: v for k, v in ckpt["state_dict"].items() if v.is_floating_point()}
+
+    cfg = resolve_train_config("motion", "points", None, [*TINY, f"run.data={dataset}"])
+    pl.seed_everything(cfg.experiment.seed, workers=True, verbose=False)
+    init = EgoNeMoModule(cfg.experiment).state_dict()
+    # The average starts at the weights after the first step; a decay this close to 1 keeps
+    # it there, one Adam step from the start, while the plain run moves on for every step.
+    frozen, plain = run(1 - 1e-9, "ema"), run(0.0, "plain")
+    weights = [k for k in init if k.endswith("weight") and init[k].is_floating_point()]
+
+    def moved(state: dict[str, torch.Tensor]) -> float:
+        return sum(float((state[k] - init[k]).abs().sum()) for k in weights)
+
+    assert 0 < moved(frozen) < 0.5 * moved(plain)

@@ -108,6 +108,11 @@ class EgoNeMo(nn.Module):
         self.frequency_head = (
             None if fh is None else FrequencyHead(bb.out_channels, fh.channels, fh.kernels)
         )
+        # The convolutions run channels-last (NHWC), oneDNN's fast layout on CPUs; the values,
+        # the state dict and the outputs are the same as in the default layout.
+        for convs in (self.occupancy_encoder, self.backbone, self.frequency_head):
+            if convs is not None:
+                convs.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
 
     @property
     def num_components(self) -> int:
@@ -122,22 +127,26 @@ class EgoNeMo(nn.Module):
         ``inputs``: B clouds ``(N_b, 3|4)`` in the base frame (either input kind: an occupancy
         model builds the occupancy images from them), or occupancy images ``(B, 1, H, W)``.
         """
-        if isinstance(inputs, Tensor):
-            if self.occupancy_encoder is None:
-                raise ValueError(
-                    "this model takes point clouds (input: points), not an occupancy image"
-                )
-            pseudo = self.occupancy_encoder(inputs)
-        elif self.pillars is not None:
-            pseudo = self.pillars(inputs)  # (B, C_p, H, W)
-        else:
-            assert self.occupancy_encoder is not None
-            occ = self.cfg.occupancy
-            image = occupancy_image(
-                inputs, self.grid, occ.band_above_floor_m, occ.floor_quantile
-            )  # (B, 1, H, W)
-            pseudo = self.occupancy_encoder(image.to(next(self.parameters()).device))
-        features: Tensor = self.backbone(pseudo)
+        device = next(self.parameters()).device
+        if isinstance(inputs, Tensor) and self.occupancy_encoder is None:
+            raise ValueError(
+                "this model takes point clouds (input: points), not an occupancy image"
+            )
+        with self.autocast(device):
+            if isinstance(inputs, Tensor):
+                assert self.occupancy_encoder is not None
+                pseudo = self.occupancy_encoder(inputs.to(memory_format=torch.channels_last))
+            elif self.pillars is not None:
+                pseudo = self.pillars(inputs)  # (B, C_p, H, W)
+            else:
+                assert self.occupancy_encoder is not None
+                occ = self.cfg.occupancy
+                image = occupancy_image(
+                    inputs, self.grid, occ.band_above_floor_m, occ.floor_quantile
+                )  # (B, 1, H, W)
+                pseudo = self.occupancy_encoder(image.to(device, memory_format=torch.channels_last))
+            bev: Tensor = self.backbone(pseudo.contiguous(memory_format=torch.channels_last))
+        features = bev.float()
         if self.cfg.motion_head.frame == "base":
             return features
         return torch.cat([features, self.geometry_frame(inputs, features.device)], dim=1)
@@ -172,7 +181,15 @@ class EgoNeMo(nn.Module):
         """Frequency logits q ``(B, H, W)``."""
         if self.frequency_head is None:
             raise ValueError("this model has no frequency head (it was built for 'motion')")
-        return self.frequency_head(bev[:, : self.feature_channels])  # type: ignore[no-any-return]
+        with self.autocast(bev.device):
+            logits: Tensor = self.frequency_head(bev[:, : self.feature_channels])
+        return logits.float()
+
+    def autocast(self, device: torch.device) -> torch.autocast:
+        """bfloat16 autocast for the convolutional parts when ``model.precision`` asks for it."""
+        return torch.autocast(
+            device.type, dtype=torch.bfloat16, enabled=self.cfg.precision == "bfloat16"
+        )
 
     def frequency(self, bev: Tensor) -> Tensor:
         """Frequency scores σ(q) ``(B, H, W)`` in [0, 1]."""

@@ -115,6 +115,10 @@ class ModelConfig:
     input: InputKind = "points"
     """``points``: PointPillars on the LiDAR scan; ``occupancy``: a CNN on its 2D occupancy
     image (the paper's BFF* input)."""
+    precision: Literal["float32", "bfloat16"] = "float32"
+    """Arithmetic of the encoder, backbone and frequency head: ``bfloat16`` runs them under
+    autocast (about 2.5× faster to train on CPUs with AMX, and on recent GPUs); the motion
+    head, the geometry frame and every loss stay in float32."""
     grid: BEVGrid = field(default_factory=BEVGrid)
     """The BEV crop and cells (20 m, 0.2 m → 100 × 100)."""
     pillars: PillarConfig = field(default_factory=PillarConfig)
@@ -145,6 +149,16 @@ class LossConfig:
     """Weight of the auxiliary cross-entropy over heading bins of the moving samples (speed
     ≥ 0.3 m/s), which gives the encoder a gradient towards direction however broad the
     mixture is (a deviation from the paper; needs ``model.motion_head.heading_aux_bins``)."""
+    heading_aux_steps: int = 0
+    """Use the auxiliary loss only to warm up: its weight falls linearly from
+    ``heading_aux_weight`` to 0 over this many steps (0: the full weight throughout)."""
+
+    def __post_init__(self) -> None:
+        if self.heading_aux_weight < 0 or self.heading_aux_steps < 0:
+            raise ValueError(
+                "loss.heading_aux_weight and loss.heading_aux_steps must be >= 0, got "
+                f"{self.heading_aux_weight} and {self.heading_aux_steps}"
+            )
 
 
 @dataclass(frozen=True)
@@ -168,10 +182,15 @@ class OptimConfig:
     """Steps of linear warm-up from 0 to ``lr`` (0: none)."""
     lr_final_fraction: float = 0.05
     """Where the cosine schedule ends, as a fraction of ``lr``."""
+    ema_decay: float = 0.0
+    """Exponential moving average of the weights with this decay per step (0: none, the
+    paper). Validation, ``best.ckpt`` and the final weights then use the average."""
 
     def __post_init__(self) -> None:
         if self.warmup_steps < 0:
             raise ValueError(f"optim.warmup_steps must be >= 0, got {self.warmup_steps}")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise ValueError(f"optim.ema_decay must be in [0, 1), got {self.ema_decay}")
         if not 0.0 <= self.lr_final_fraction <= 1.0:
             raise ValueError(
                 f"optim.lr_final_fraction must be in [0, 1], got {self.lr_final_fraction}"

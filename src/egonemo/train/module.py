@@ -8,6 +8,7 @@ metadata (resolved config, seed, data manifest hash) inside every Lightning chec
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from functools import partial
 from typing import Any
@@ -19,11 +20,19 @@ from egonemo.config import config_from_dict, config_to_dict
 from egonemo.model.batch import Batch
 from egonemo.model.losses import cell_averaged_motion_nll, motion_nll
 from egonemo.model.network import EgoNeMo
-from egonemo.model.presets import EgoNeMoConfig
+from egonemo.model.presets import EgoNeMoConfig, LossConfig
 from egonemo.yardsticks import MOVING_MIN_SPEED_MPS
 
 #: The logged validation number ``best.ckpt`` is chosen by.
 VAL_MOVING_NLL = "val/nll_moving"
+
+
+def aux_weight_at(step: int, weight: float, fade_steps: int) -> float:
+    """The auxiliary heading weight at optimiser step ``step``: ``weight`` falling linearly
+    to 0 at ``fade_steps`` (``fade_steps`` 0: ``weight`` throughout)."""
+    if fade_steps <= 0:
+        return weight
+    return weight * max(0.0, 1.0 - step / fade_steps)
 
 
 def lr_factor(
@@ -80,7 +89,7 @@ class EgoNeMoModule(pl.LightningModule):
 
     def training_step(self, batch: Batch, batch_idx: int) -> torch.Tensor:
         # Grid sampling already happened in the dataset (DatasetConfig.grid_sampling).
-        losses = self.model.compute_losses(self.model(batch), batch, self.config.loss)
+        losses = self.model.compute_losses(self.model(batch), batch, self.step_losses())
         size = len(batch.motion_mask)
         self.log("train/loss", losses.total, prog_bar=True, batch_size=size)
         self.log("train/motion_nll", losses.motion, batch_size=size)
@@ -89,6 +98,16 @@ class EgoNeMoModule(pl.LightningModule):
         if self.config.loss.heading_aux_weight > 0 and losses.heading_aux is not None:
             self.log("train/heading_aux", losses.heading_aux, batch_size=size)
         return losses.total
+
+    def step_losses(self) -> LossConfig:
+        """The loss config of this step: the auxiliary weight fades if it only warms up."""
+        cfg = self.config.loss
+        weight = aux_weight_at(self.global_step, cfg.heading_aux_weight, cfg.heading_aux_steps)
+        return (
+            cfg
+            if weight == cfg.heading_aux_weight
+            else dataclasses.replace(cfg, heading_aux_weight=weight)
+        )
 
     def on_validation_epoch_start(self) -> None:
         self._moving_sum, self._moving_scans = 0.0, 0

@@ -159,6 +159,14 @@ def train(cfg: TrainConfig, resume: bool = False) -> RunResult:
         save_top_k=1,
         enable_version_counter=False,
     )
+    callbacks: list[Any] = [best, periodic]
+    if exp.optim.ema_decay > 0:
+        from lightning.pytorch.callbacks import WeightAveraging
+        from torch.optim.swa_utils import get_ema_multi_avg_fn
+
+        # Validation and the checkpoints it writes see the averaged weights.
+        ema = get_ema_multi_avg_fn(exp.optim.ema_decay)  # type: ignore[no-untyped-call]
+        callbacks.append(WeightAveraging(multi_avg_fn=ema))
     devices: Any = cfg.run.devices
     if isinstance(devices, str) and devices != "auto":
         try:
@@ -179,7 +187,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> RunResult:
             CSVLogger(out / "logs", name="csv"),
             TensorBoardLogger(out / "logs", name="tensorboard", default_hp_metric=False),
         ],
-        callbacks=[best, periodic],
+        callbacks=callbacks,
         plugins=[AtomicCheckpointIO()],
         enable_progress_bar=cfg.run.progress_bar,
         log_every_n_steps=1,

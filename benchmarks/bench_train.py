@@ -275,8 +275,6 @@ def run_variant(
 ) -> None:
     """Warm up, time ``--steps`` steps and optionally profile one, filling ``row``."""
     model = copy.deepcopy(base).train()
-    if "channels_last" in variant:
-        model = model.to(memory_format=torch.channels_last)
     forward: Callable[[Batch], Outputs] = model
     if "compile" in variant:
         torch._dynamo.reset()
@@ -431,7 +429,6 @@ def main() -> None:
     parser.add_argument("--cache", type=Path, default=None, help="a preprocessed cache")
     parser.add_argument("--points", type=int, default=30_000, help="per synthetic scan")
     parser.add_argument("--samples", type=int, default=300, help="motion samples per scan")
-    parser.add_argument("--channels-last", action="store_true", help="also channels_last")
     parser.add_argument("--compile", action="store_true", help="also torch.compile")
     parser.add_argument("--profile", action="store_true", help="top ops of one step per row")
     parser.add_argument("--profile-rows", type=int, default=15)
@@ -442,12 +439,8 @@ def main() -> None:
         parser.error("--steps and --batch must be positive")
 
     variants = ["eager"]
-    if args.channels_last:
-        variants.append("channels_last")
     if args.compile:
         variants.append("compile")
-    if args.channels_last and args.compile:
-        variants.append("channels_last+compile")
 
     configs = {name: model_config(name) for name in args.models}
     models = {}

@@ -47,15 +47,15 @@ def mixture_raw(
     local frame ``frame_rad (...)`` (:mod:`egonemo.model.frame`) the output's headings are
     relative to it and φ is added.
     """
-    per = outputs_per_component(heading)
-    comp = out.reshape(*out.shape[:-1], num_components, per)
+    comp = out.reshape(*out.shape[:-1], num_components, outputs_per_component(heading))
     if heading == "vector":
         angle = torch.atan2(comp[..., _HEADING + 1], comp[..., _HEADING])
     else:
         angle = comp[..., _HEADING]
     if frame_rad is not None:
         angle = angle + frame_rad[..., None]
-    raw = torch.cat([comp[..., :_HEADING], angle[..., None], comp[..., per - 3 :]], dim=-1)
+    after = _HEADING + (2 if heading == "vector" else 1)  # the fields after the heading
+    raw = torch.cat([comp[..., :_HEADING], angle[..., None], comp[..., after:]], dim=-1)
     return raw.reshape(*out.shape[:-1], num_components * RAW_PER_COMPONENT)
 
 

@@ -132,40 +132,30 @@ class EgoNeMo(nn.Module):
             raise ValueError(
                 "this model takes point clouds (input: points), not an occupancy image"
             )
+        # The occupancy image (an occupancy model's input, the geometry frame's source) is
+        # built once from the points when either needs it.
+        frame = self.cfg.motion_head.frame == "geometry"
+        clouds = None if isinstance(inputs, Tensor) else inputs
+        image = inputs if isinstance(inputs, Tensor) else None
+        if clouds is not None and (self.pillars is None or frame):
+            occ = self.cfg.occupancy
+            image = occupancy_image(clouds, self.grid, occ.band_above_floor_m, occ.floor_quantile)
         with self.autocast(device):
-            if isinstance(inputs, Tensor):
-                assert self.occupancy_encoder is not None
-                pseudo = self.occupancy_encoder(inputs.to(memory_format=torch.channels_last))
-            elif self.pillars is not None:
-                pseudo = self.pillars(inputs)  # (B, C_p, H, W)
+            if self.pillars is not None and clouds is not None:
+                pseudo = self.pillars(clouds)  # (B, C_p, H, W)
             else:
-                assert self.occupancy_encoder is not None
-                occ = self.cfg.occupancy
-                image = occupancy_image(
-                    inputs, self.grid, occ.band_above_floor_m, occ.floor_quantile
-                )  # (B, 1, H, W)
+                assert self.occupancy_encoder is not None and image is not None
                 pseudo = self.occupancy_encoder(image.to(device, memory_format=torch.channels_last))
             bev: Tensor = self.backbone(pseudo.contiguous(memory_format=torch.channels_last))
         features = bev.float()
-        if self.cfg.motion_head.frame == "base":
+        if not frame:
             return features
-        return torch.cat([features, self.geometry_frame(inputs, features.device)], dim=1)
-
-    def geometry_frame(self, inputs: Sequence[Tensor] | Tensor, device: torch.device) -> Tensor:
-        """The local frame ``(B, 7, H, W)`` of the scans' occupancy (:mod:`egonemo.model.frame`).
-
-        From the occupancy image an occupancy model reads, or built from the points the same
-        way (points 0.3–2 m above the scan's floor).
-        """
-        if isinstance(inputs, Tensor):
-            image = inputs
-        else:
-            occ = self.cfg.occupancy
-            image = occupancy_image(inputs, self.grid, occ.band_above_floor_m, occ.floor_quantile)
+        assert image is not None
         mh = self.cfg.motion_head
-        return local_frame(
+        local = local_frame(
             image.to(device), self.grid.cell_m, mh.frame_axis_sigma_m, mh.frame_moment_sigma_m
-        )
+        )  # (B, 7, H, W): the frame of the scans' occupancy (egonemo.model.frame)
+        return torch.cat([features, local], dim=1)
 
     def motion(self, bev: Tensor, xy: Tensor, mask: Tensor | None = None) -> SWGMM:
         """Mixtures with batch shape ``(B, M)`` at positions ``xy (B, M, 2)``.

@@ -13,9 +13,11 @@ experiment:
     # image (the paper's BFF* input).
     input: points
     # Arithmetic of the encoder, backbone and frequency head: ``bfloat16`` runs them under
-    # autocast (about 2.5× faster to train on CPUs with AMX, and on recent GPUs); the motion
-    # head, the geometry frame and every loss stay in float32.
-    precision: bfloat16
+    # autocast (about 2.5× faster to train on CPUs with AMX, and on recent GPUs; about 7× slower
+    # on CPUs without bfloat16 instructions, e.g. AVX2-only ones); ``auto`` is bfloat16 where the
+    # device multiplies it natively (AMX or AVX512-BF16, a GPU with bfloat16) and float32
+    # elsewhere. The motion head, the geometry frame and every loss stay in float32.
+    precision: auto
     # The BEV crop and cells (20 m, 0.2 m → 100 × 100).
     grid:
       # Side of the square crop centred on the sensor, metres (the paper's 20 m × 20 m).
@@ -145,13 +147,15 @@ run:
   preprocess_workers: 1
   # Lightning accelerator: ``auto``, ``cpu``, ``gpu``...
   accelerator: auto
-  # Lightning devices: ``auto``, a count (``4``) or a list of indices (``0,1``).
+  # Lightning devices: ``auto``, a count (``4``; ``-1``: all) or a list of indices
+  # (``0,1``).
   devices: auto
   # Lightning strategy: ``auto``, ``ddp``...
   strategy: auto
   # Machines for multi-node DDP.
   num_nodes: 1
-  # Also refresh ``last.ckpt`` every n optimiser steps, so a kill loses at most these.
+  # Also refresh ``last.ckpt`` every n optimiser steps, so a kill loses at most these (0:
+  # only after each epoch and at the end).
   checkpoint_every_n_steps: 50
   # Show Lightning's progress bar.
   progress_bar: true

@@ -15,6 +15,7 @@ import dataclasses
 import enum
 import hashlib
 import inspect
+import math
 import os
 import tempfile
 import textwrap
@@ -145,6 +146,56 @@ def _parse_field_docs(cls: type) -> dict[str, str]:
                 doc = inspect.cleandoc(after.value.value)
             docs[node.target.id] = doc
     return docs
+
+
+def check_number(
+    key: str,
+    value: float,
+    *,
+    at_least: float | None = None,
+    above: float | None = None,
+    at_most: float | None = None,
+    below: float | None = None,
+) -> None:
+    """Raise a :class:`ConfigError` naming ``key`` unless ``value`` is finite and in bounds.
+
+    For a config's ``__post_init__``: ``check_number("optim.lr", -1.0, above=0)`` raises
+    "optim.lr=-1.0: expected a finite number > 0".
+    """
+    is_int = isinstance(value, int) and not isinstance(value, bool)
+    ok = (is_int or isinstance(value, float)) and math.isfinite(value)
+    ok = ok and (at_least is None or value >= at_least) and (above is None or value > above)
+    ok = ok and (at_most is None or value <= at_most) and (below is None or value < below)
+    if ok:
+        return
+    lower = _bound("[", ">=", at_least) or _bound("(", ">", above)
+    upper = _bound("]", "<=", at_most) or _bound(")", "<", below)
+    if lower and upper:
+        bounds = f" in {lower[0]}, {upper[0]}"
+    elif lower or upper:
+        bounds = f" {(lower or upper)[1]}"  # type: ignore[index]
+    else:
+        bounds = ""
+    kind = "an integer" if is_int else "a finite number"
+    raise ConfigError(f"{key}={value!r}: expected {kind}{bounds}")
+
+
+def check_numbers(
+    key: str, values: Sequence[float], *, non_empty: bool = False, **bounds: float
+) -> None:
+    """:func:`check_number` on every entry of a list field (named ``key[i]``)."""
+    if non_empty and not values:
+        raise ConfigError(f"{key}=[]: expected at least one entry")
+    for i, value in enumerate(values):
+        check_number(f"{key}[{i}]", value, **bounds)
+
+
+def _bound(bracket: str, op: str, value: float | None) -> tuple[str, str] | None:
+    """A bound as one end of an interval (``[0``, ``1)``) and as a comparison (``>= 0``)."""
+    if value is None:
+        return None
+    text = str(value) if isinstance(value, int) else f"{value:g}"
+    return (bracket + text if bracket in "[(" else text + bracket), f"{op} {text}"
 
 
 def atomic_write_text(path: Path, text: str) -> None:

@@ -52,7 +52,14 @@ def ensure_cache(
         cfg = dataclasses.replace(
             cfg, records=dataclasses.replace(cfg.records, scan_every=scan_every)
         )
-    summary = preprocess(source, target, cfg, workers=workers, progress=progress)
+    summary = preprocess(
+        source,
+        target,
+        cfg,
+        workers=workers,
+        progress=progress,
+        on_wait=lambda lock: print(f"waiting for another preprocess of {target} ({lock})"),
+    )
     print(
         f"cache {target}: {summary.num_records} scans, {summary.num_samples} motion samples "
         f"({len(summary.processed)} sequences processed, {len(summary.skipped)} current, "

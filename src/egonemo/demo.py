@@ -76,7 +76,8 @@ FULL = DemoProfile(80, 2, 16.0, 0.2986, 45, 5, (12, 24))
 
 #: Narrower than the paper's network (documented in the report) so training fits on a CPU: a
 #: 4-block backbone down to stride 8 (9 m receptive field, fewer FLOPs than 3 blocks of 2
-#: convs), bfloat16 convolutions, and the training recipe of docs/model.md ("Learning
+#: convs), bfloat16 convolutions where the CPU multiplies bfloat16 natively (``precision: auto``),
+#: and the training recipe of docs/model.md ("Learning
 #: heading"): vector headings, the auxiliary heading loss, warm-up and cosine decay.
 DEMO_MODEL = (
     "experiment.model.pillars.channels=32",
@@ -87,7 +88,7 @@ DEMO_MODEL = (
     "experiment.model.frequency_head.channels=[32, 32, 32]",
     "experiment.model.pillars.bn_momentum=0.1",
     "experiment.model.backbone.bn_momentum=0.1",
-    "experiment.model.precision=bfloat16",
+    "experiment.model.precision=auto",
     "experiment.model.motion_head.heading=vector",
     "experiment.model.motion_head.heading_aux_bins=8",
     "experiment.loss.heading_aux_weight=1.0",
@@ -149,15 +150,14 @@ def simulate_world(cfg: DemoConfig, profile: DemoProfile, out: Path) -> tuple[Pa
     if not changed and done.is_file() and done.read_text() == config_hash(sim_cfg):
         print(f"world at {data} is current; reusing it")
         return data, sim_cfg
-    if data.exists():
-        shutil.rmtree(data)
     from tqdm import tqdm
 
     from egonemo.sim.world import plan_dataset
 
     specs, _ = plan_dataset(sim_cfg)
+    # Resumes an interrupted world; one made with other settings is replaced (force).
     with tqdm(total=len(specs), desc="simulate", unit="seq") as bar:
-        simulate_dataset(sim_cfg, progress=lambda _stats: bar.update(1))
+        simulate_dataset(sim_cfg, progress=lambda _stats: bar.update(1), force=True)
     done.write_text(config_hash(sim_cfg))
     return data, sim_cfg
 

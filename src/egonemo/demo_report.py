@@ -169,7 +169,8 @@ def write_report(
         f"and trained for {cfg.epochs or profile.epochs} epochs at a learning rate of 5e-3 "
         "with warm-up and cosine decay (the paper: 100 epochs at 1e-3) so that the demo runs "
         "on a laptop CPU, with the CPU recipe of docs/model.md: mean headings from 2-vectors, "
-        "an auxiliary heading-bin loss, bfloat16 convolutions (deviations from the paper that "
+        "an auxiliary heading-bin loss, bfloat16 convolutions where the CPU has bfloat16 "
+        "instructions (deviations from the paper that "
         "help the motion head learn direction in few steps). The paper's full-size presets are "
         "`egonemo train --preset ...` without the overrides in the configs below."
     )

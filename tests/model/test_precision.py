@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import pytest
 import torch
 
 from egonemo.model.network import EgoNeMo
@@ -37,3 +38,21 @@ def test_bfloat16_encoder_is_close_to_float32_and_trains() -> None:
     loss.backward()  # type: ignore[no-untyped-call]
     grads = [p.grad for p in bf16.backbone.parameters() if p.grad is not None]
     assert grads and all(bool(g.isfinite().all()) for g in grads)
+
+
+def test_auto_precision_takes_bfloat16_only_where_the_device_has_it(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """On an AVX2-only CPU bfloat16 is emulated and ~7× slower than float32: auto avoids it."""
+    from egonemo.model import network
+
+    model = EgoNeMo(dataclasses.replace(preset("motion").model, precision="auto"))
+    cpu = torch.device("cpu")
+    for native in (True, False):
+        monkeypatch.setattr(network, "native_bfloat16", lambda _type, n=native: n)
+        with model.autocast(cpu):
+            assert torch.is_autocast_enabled("cpu") is native
+    with EgoNeMo(preset("motion").model).autocast(cpu):  # float32, the paper's default
+        assert not torch.is_autocast_enabled("cpu")
+    assert isinstance(network.native_bfloat16("cpu"), bool)
+    assert network.native_bfloat16("meta") is False

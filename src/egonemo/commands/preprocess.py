@@ -10,6 +10,8 @@ from pathlib import Path
 from egonemo.commands._common import add_config_arguments, resolve_config
 
 MAX_WARNINGS_SHOWN = 20
+EXIT_SOME_FAILED = 3
+"""Exit status when some sequences failed (the others are cached; see the summary)."""
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -44,6 +46,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         metavar="K",
         help="a record every K-th frame (config key records.scan_every)",
     )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="replace a cache that was made from another dataset folder",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_config_arguments(parser)
     parser.set_defaults(run=run)
@@ -54,7 +61,17 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = resolve_config(PreprocessConfig, args, flags=["records.scan_every"])
     workers = args.workers if args.workers > 0 else (os.cpu_count() or 1)
-    summary = preprocess(args.data, args.out, cfg, workers=workers, progress=not args.no_progress)
+    summary = preprocess(
+        args.data,
+        args.out,
+        cfg,
+        workers=workers,
+        progress=not args.no_progress,
+        force=args.force,
+        on_wait=lambda lock: print(f"waiting for another preprocess of {args.out} ({lock})"),
+    )
+    for key, problem in summary.damaged.items():
+        print(f"  rebuilt: {key}: {problem}")
     print(
         f"sequences: {len(summary.processed)} processed, {len(summary.skipped)} current "
         f"(skipped), {len(summary.failed)} failed"
@@ -69,4 +86,11 @@ def run(args: argparse.Namespace) -> int:
         )
     for key, error in summary.failed.items():
         print(f"  failed: {key}: {error}")
-    return 1 if summary.failed and not summary.processed and not summary.skipped else 0
+    if summary.failed:
+        usable = len(summary.processed) + len(summary.skipped)
+        print(
+            f"{len(summary.failed)} of {len(summary.failed) + usable} sequences failed "
+            f"(exit status {EXIT_SOME_FAILED}); the other {usable} are cached"
+        )
+        return EXIT_SOME_FAILED
+    return 0

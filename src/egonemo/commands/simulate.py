@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
-from pathlib import Path
 
 from egonemo.commands._common import add_config_arguments, resolve_config
 
@@ -45,6 +43,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         choices=["ascii", "binary", "binary_compressed"],
         help="PCD encoding",
     )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="replace a world in --out that was simulated with another config",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_config_arguments(parser)
     parser.set_defaults(run=run)
@@ -53,12 +56,17 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from egonemo.config import save_config
-    from egonemo.sim.rule import WORLD_CONFIG_FILE
-    from egonemo.sim.world import SimulateConfig, plan_dataset, simulate_dataset
+    from egonemo.sim.world import (
+        SimulateConfig,
+        finished_sequences,
+        plan_dataset,
+        simulate_dataset,
+    )
 
     cfg = resolve_config(SimulateConfig, args, FLAGS)
     specs, splits = plan_dataset(cfg)
+    if finished := len(finished_sequences(cfg)):
+        print(f"resuming: {finished} of {len(specs)} sequences are already simulated in {cfg.out}")
     start = time.perf_counter()
     bar = tqdm(total=len(specs), unit="seq", disable=args.no_progress)
     people = 0
@@ -69,11 +77,8 @@ def run(args: argparse.Namespace) -> int:
         bar.set_postfix_str(getattr(stats, "sequence", ""))
         bar.update(1)
 
-    simulate_dataset(cfg, progress=progress)
+    simulate_dataset(cfg, progress=progress, force=args.force)
     bar.close()
-    # How the data was made, beside it (what the rule runs replay). Where it went and how many
-    # processes wrote it change no byte of the data, so they are left out of the file too.
-    save_config(dataclasses.replace(cfg, out=".", workers=1), Path(cfg.out) / WORLD_CONFIG_FILE)
     print(
         f"wrote {len(specs)} sequences ({len(splits['train'])} train, "
         f"{len(splits['test_known'])} known-location test, "

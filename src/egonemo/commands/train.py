@@ -6,6 +6,9 @@ import argparse
 
 from egonemo.commands._common import add_config_arguments, print_config
 
+DEFAULT_PRESET = "motion-gs-freq-pni"
+DEFAULT_INPUT = "points"
+
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser(
@@ -16,15 +19,19 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     parser.add_argument(
         "--preset",
-        default="motion-gs-freq-pni",
         help="motion, motion-freq, motion-gs-freq, motion-gs-freq-pu or motion-gs-freq-pni "
         "(the paper's 'Ours', the default)",
     )
-    parser.add_argument("--input", default="points", choices=("points", "occupancy"))
+    parser.add_argument("--input", choices=("points", "occupancy"), help=f"default {DEFAULT_INPUT}")
     parser.add_argument("--data", dest="run_data", metavar="DIR", help="dataset or cache folder")
     parser.add_argument("--out", dest="run_out", metavar="RUN_DIR", help="run folder")
     parser.add_argument("--seed", dest="experiment_seed", type=int, help="random seed")
-    parser.add_argument("--resume", action="store_true", help="continue RUN_DIR's last.ckpt")
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue RUN_DIR's last.ckpt with RUN_DIR/config.yaml; settings given must agree "
+        "with it, except how long (--max-epochs) and on what hardware",
+    )
     parser.add_argument("--max-epochs", dest="run_max_epochs", type=int)
     parser.add_argument("--limit-scans", dest="run_limit_scans", type=int)
     parser.add_argument("--workers", dest="run_workers", type=int, help="DataLoader workers")
@@ -50,17 +57,26 @@ _FLAGS = {
 
 def run(args: argparse.Namespace) -> int:
     from egonemo.errors import EgonemoError
-    from egonemo.train.run import resolve_train_config, train
+    from egonemo.train.run import resolve_resume_config, resolve_train_config, train
 
-    flag_overrides = [
-        f"{key}={getattr(args, dest)}"
-        for dest, key in _FLAGS.items()
-        if getattr(args, dest) is not None
+    overrides = [
+        *(
+            f"{key}={getattr(args, dest)}"
+            for dest, key in _FLAGS.items()
+            if getattr(args, dest) is not None
+        ),
+        *args.overrides,
     ]
+    preset_name, input_kind = args.preset or DEFAULT_PRESET, args.input or DEFAULT_INPUT
     try:
-        cfg = resolve_train_config(
-            args.preset, args.input, args.config, [*flag_overrides, *args.overrides]
-        )
+        cfg = resolve_train_config(preset_name, input_kind, args.config, overrides)
+        if args.resume:
+            # The run folder as a new run would resolve it; then that run's own settings.
+            cfg = resolve_resume_config(
+                cfg.run.out, args.preset, args.input, args.config, overrides
+            )
+    except EgonemoError:
+        raise
     except ValueError as err:  # an unknown preset, named with the choices
         raise EgonemoError(str(err)) from err
     print_config(cfg, args)

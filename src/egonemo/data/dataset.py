@@ -183,6 +183,7 @@ class ScanRecordDataset(torch.utils.data.Dataset[ScanItem]):
         if not entries:
             raise DataError(f"{self.cache_dir} holds no manifest; run `egonemo preprocess` first")
         self._shard_paths: list[Path] = []
+        self._expected: list[tuple[str, int]] = []
         self._index: list[tuple[int, int]] = []
         for key, entry in sorted(entries.items()):
             if entry.shard is None or not any(in_split(entry.split, s) for s in self.cfg.splits):
@@ -191,6 +192,7 @@ class ScanRecordDataset(torch.utils.data.Dataset[ScanItem]):
                 continue
             shard_id = len(self._shard_paths)
             self._shard_paths.append(self.cache_dir / entry.shard)
+            self._expected.append((entry.config_hash, entry.num_records))
             self._index += [(shard_id, j) for j in range(entry.num_records)]
         self._shards: dict[int, Shard] = {}
         self.epoch = 0
@@ -206,8 +208,21 @@ class ScanRecordDataset(torch.utils.data.Dataset[ScanItem]):
         """The stored (unaugmented) record of item ``index``."""
         shard_id, j = self._index[index]
         if shard_id not in self._shards:  # opened lazily, so each DataLoader worker maps its own
-            self._shards[shard_id] = Shard(self._shard_paths[shard_id])
+            self._shards[shard_id] = self._open(shard_id)
         return self._shards[shard_id].record(j)
+
+    def _open(self, shard_id: int) -> Shard:
+        """A shard, checked against its manifest entry (a cheap check: no hashing)."""
+        path = self._shard_paths[shard_id]
+        shard = Shard(path)
+        config_hash, num_records = self._expected[shard_id]
+        if len(shard) != num_records or shard.config_hash != config_hash:
+            raise DataError(
+                f"shard {path} does not match {self.cache_dir}/manifest.json ({len(shard)} "
+                f"records made with config {shard.config_hash or '?'}; the manifest says "
+                f"{num_records} with {config_hash}); rerun `egonemo preprocess` to rebuild it"
+            )
+        return shard
 
     def __getitem__(self, index: int) -> ScanItem:
         generator = item_generator(self.cfg.seed, self.epoch, index)

@@ -3,16 +3,21 @@
 Sequences are found in a JRDB-format folder (split roots with ``timestamps/<seq>``; real or
 synthetic) or a SiT root (``<Place>/<Place>_<n>/velo``). Each sequence becomes one shard,
 processed in its own task (``workers`` processes), written atomically, and entered in the
-manifest with its split, the config hash and the stamps of its source files. A rerun skips a
-sequence whose entry matches the config hash and whose files (and the folders that list them)
-are unchanged, and redoes the rest. A sequence that cannot be read is recorded with its error;
-the others still process.
+manifest with its split, the config hash, the stamps of its source files and the shard's size
+and SHA-256. A rerun skips a sequence whose entry matches the config hash, whose files (and the
+folders that list them) are unchanged and whose shard is intact, and redoes the rest (a damaged
+shard is rebuilt and reported). A sequence that cannot be read is recorded with its error; the
+others still process.
+
+Only one preprocess writes a cache at a time (a lock in the cache folder; a second run waits),
+and a cache belongs to one dataset folder: pointing it at another is refused unless ``force``.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,8 +25,11 @@ from pathlib import Path
 from egonemo.config import config_hash, config_to_dict
 from egonemo.data.cache import (
     ManifestEntry,
+    cache_lock,
     file_stamps,
+    manifest_source,
     read_manifest,
+    shard_problem,
     write_manifest,
     write_shard,
 )
@@ -122,6 +130,8 @@ class PreprocessSummary:
     skipped: list[str] = field(default_factory=list)
     """Current already (config and source files unchanged)."""
     failed: dict[str, str] = field(default_factory=dict)
+    damaged: dict[str, str] = field(default_factory=dict)
+    """Sequences whose shard was damaged or not the one recorded (rebuilt), with the reason."""
     num_records: int = 0
     num_samples: int = 0
     warnings: list[str] = field(default_factory=list)
@@ -148,10 +158,9 @@ def find_sequences(data_dir: Path, cfg: SourceConfig) -> list[SequenceTask]:
 
 
 def is_current(entry: ManifestEntry | None, task: SequenceTask, out: Path, h: str) -> bool:
-    """Whether a manifest entry still describes the sequence's source files and config."""
+    """Whether a manifest entry still describes the sequence's source files and config (the
+    shard itself is checked by :func:`~egonemo.data.cache.shard_problem`)."""
     if entry is None or entry.config_hash != h or entry.error is not None:
-        return False
-    if entry.shard is not None and not (out / entry.shard).is_file():
         return False
     expected = [str(p) for p in task.expected_files()]
     if any(p not in entry.sources for p in expected):
@@ -166,21 +175,20 @@ def process_sequence(task: SequenceTask, cfg: PreprocessConfig, out: Path) -> Ma
         seq = task.open(cfg)
         result = build_scan_records(seq, cfg.records)
         sources = file_stamps([*task.expected_files(), *seq.source_files()])
-        shard = None
+        shard, size, sha = None, None, None
         if result.records:
             shard = f"shards/{task.key}.npz"
-            write_shard(out / shard, seq.name, result.records)
-    except (DataError, OSError, ValueError) as err:
-        message = str(err) if isinstance(err, DataError) else f"{type(err).__name__}: {err}"
-        return ManifestEntry(
-            task.dataset, task.split, None, h, file_stamps(task.expected_files()), error=message
-        )
+            size, sha = write_shard(out / shard, seq.name, result.records, h)
+    except Exception as err:  # any failure fails this sequence, not the run
+        return failed_entry(task, h, err)
     return ManifestEntry(
         dataset=task.dataset,
         split=task.split,
         shard=shard,
         config_hash=h,
         sources=sources,
+        shard_size=size,
+        shard_sha256=sha,
         num_records=len(result.records),
         num_samples=sum(len(r.sample_xy) for r in result.records),
         num_dropped_points=result.num_dropped_points,
@@ -189,29 +197,75 @@ def process_sequence(task: SequenceTask, cfg: PreprocessConfig, out: Path) -> Ma
     )
 
 
+def failed_entry(task: SequenceTask, h: str, err: BaseException) -> ManifestEntry:
+    """The manifest entry of a sequence that could not be processed, with its error."""
+    message = str(err)
+    if not isinstance(err, DataError):  # not a named input error: say what it was
+        message = f"{type(err).__name__}: {err} (unexpected; please report it)"
+    try:
+        sources = file_stamps(task.expected_files())
+    except OSError:
+        sources = {}
+    return ManifestEntry(task.dataset, task.split, None, h, sources, error=message)
+
+
 def preprocess(
-    data_dir: Path, out: Path, cfg: PreprocessConfig, workers: int = 1, progress: bool = True
+    data_dir: Path,
+    out: Path,
+    cfg: PreprocessConfig,
+    workers: int = 1,
+    progress: bool = True,
+    force: bool = False,
+    on_wait: Callable[[Path], None] | None = None,
 ) -> PreprocessSummary:
-    """Bring the cache at ``out`` up to date with the dataset at ``data_dir``."""
+    """Bring the cache at ``out`` up to date with the dataset at ``data_dir``.
+
+    Holds the cache's lock throughout (``on_wait`` is told when another process holds it and
+    this one waits). A cache made from another dataset folder is refused unless ``force``,
+    which replaces it.
+    """
+    out = Path(out)
+    with cache_lock(out, on_wait):
+        return _preprocess(Path(data_dir).resolve(), out, cfg, workers, progress, force)
+
+
+def _preprocess(
+    data_dir: Path, out: Path, cfg: PreprocessConfig, workers: int, progress: bool, force: bool
+) -> PreprocessSummary:
     from tqdm import tqdm
 
     start = time.perf_counter()
-    out = Path(out)
-    tasks = find_sequences(Path(data_dir), cfg.source)
+    tasks = find_sequences(data_dir, cfg.source)
     if not tasks:
         raise DataError(
             f"no sequences under {data_dir}: expected JRDB split roots (train_dataset_with_"
             f"activity/, test_dataset_without_labels/, ...) or SiT <Place>/<Place>_<n>/velo"
         )
+    made_from = manifest_source(out)
+    if made_from is not None and made_from != str(data_dir) and not force:
+        raise DataError(
+            f"cache {out} was made from {made_from}, not {data_dir}; use another --out, or "
+            f"--force to replace it (its shards are deleted)"
+        )
     h = cfg.output_hash()
     entries = read_manifest(out)
+    if made_from is not None and made_from != str(data_dir):  # forced: start afresh
+        for stale in entries.values():
+            if stale.shard:
+                (out / stale.shard).unlink(missing_ok=True)
+        entries = {}
     summary = PreprocessSummary()
     todo = []
     for task in tasks:
-        if is_current(entries.get(task.key), task, out, h):
-            summary.skipped.append(task.key)
-        else:
-            todo.append(task)
+        entry = entries.get(task.key)
+        if is_current(entry, task, out, h):
+            assert entry is not None
+            problem = shard_problem(out, entry)
+            if problem is None:
+                summary.skipped.append(task.key)
+                continue
+            summary.damaged[task.key] = problem
+        todo.append(task)
     if not cfg.source.sequences:  # forget sequences that are gone from the dataset
         for key in set(entries) - {t.key for t in tasks}:
             stale = entries.pop(key)
@@ -225,7 +279,7 @@ def preprocess(
         if old is not None and old.shard and old.shard != entry.shard:
             (out / old.shard).unlink(missing_ok=True)
         entries[task.key] = entry
-        write_manifest(out, h, config, entries)
+        write_manifest(out, h, config, entries, str(data_dir))
         if entry.error is not None:
             summary.failed[task.key] = entry.error
         else:
@@ -239,9 +293,14 @@ def preprocess(
         with ProcessPoolExecutor(max_workers=workers) as pool:
             futures = {pool.submit(process_sequence, t, cfg, out): t for t in todo}
             for future in as_completed(futures):
-                finish(futures[future], future.result())
+                task = futures[future]
+                try:
+                    entry = future.result()
+                except Exception as err:  # e.g. a worker killed for memory
+                    entry = failed_entry(task, h, err)
+                finish(task, entry)
     bar.close()
-    write_manifest(out, h, config, entries)
+    write_manifest(out, h, config, entries, str(data_dir))
     for task in tasks:
         entry = entries[task.key]
         summary.num_records += entry.num_records

@@ -18,6 +18,7 @@ numbers as ``grid_sample(align_corners=False, padding_mode="border")`` on
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -34,8 +35,9 @@ class BEVGrid:
     """Side of one BEV cell (= one pillar), metres (the paper's 0.2 m)."""
 
     def __post_init__(self) -> None:
-        cells = self.extent_m / self.cell_m
-        positive = self.extent_m > 0 and self.cell_m > 0
+        finite = math.isfinite(self.extent_m) and math.isfinite(self.cell_m)
+        positive = finite and self.extent_m > 0 and self.cell_m > 0
+        cells = self.extent_m / self.cell_m if positive else 0.0
         if not positive or abs(cells - round(cells)) > 1e-6 or cells < 2:
             raise ValueError(
                 f"BEV grid: extent_m={self.extent_m} must be a multiple (at least 2) of "

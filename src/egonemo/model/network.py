@@ -8,6 +8,7 @@ with grid sampling, for one training step.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import replace
 from typing import NamedTuple
@@ -177,9 +178,10 @@ class EgoNeMo(nn.Module):
 
     def autocast(self, device: torch.device) -> torch.autocast:
         """bfloat16 autocast for the convolutional parts when ``model.precision`` asks for it."""
-        return torch.autocast(
-            device.type, dtype=torch.bfloat16, enabled=self.cfg.precision == "bfloat16"
+        enabled = self.cfg.precision == "bfloat16" or (
+            self.cfg.precision == "auto" and native_bfloat16(device.type)
         )
+        return torch.autocast(device.type, dtype=torch.bfloat16, enabled=enabled)
 
     def frequency(self, bev: Tensor) -> Tensor:
         """Frequency scores σ(q) ``(B, H, W)`` in [0, 1]."""
@@ -255,3 +257,18 @@ class EgoNeMo(nn.Module):
             )
             batch = replace(batch, motion_mask=keep)
         return self.compute_losses(self(batch), batch, cfg)
+
+
+@functools.cache
+def native_bfloat16(device_type: str) -> bool:
+    """Whether ``device_type`` multiplies bfloat16 in hardware (what ``precision: auto`` uses).
+
+    CPUs: AMX tiles or AVX512-BF16 (torch.cpu's probes, private in torch 2.x, hence the
+    fallback to False); CUDA: ``torch.cuda.is_bf16_supported``. Other devices: False.
+    """
+    if device_type == "cuda":
+        return bool(torch.cuda.is_available() and torch.cuda.is_bf16_supported())
+    if device_type == "cpu":
+        probes = ("_is_amx_tile_supported", "_is_avx512_bf16_supported")
+        return any(bool(getattr(torch.cpu, name, lambda: False)()) for name in probes)
+    return False

@@ -12,6 +12,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Literal
 
+from egonemo.config import ConfigError, check_number, check_numbers
 from egonemo.model.bev import BEVGrid
 from egonemo.model.heads import HeadingParam
 from egonemo.model.losses import FrequencyLossKind
@@ -28,6 +29,13 @@ PRESET_NAMES = (
 )
 
 
+def _check_interval(key: str, bounds: tuple[float, float]) -> None:
+    """A ``[lo, hi)`` range field: finite ends with ``lo < hi``."""
+    check_numbers(key, bounds)
+    if not bounds[0] < bounds[1]:
+        raise ConfigError(f"{key}={list(bounds)}: expected lo < hi")
+
+
 @dataclass(frozen=True)
 class PillarConfig:
     """The PointPillars feature net (the ``points`` input)."""
@@ -39,6 +47,11 @@ class PillarConfig:
     as the floor is about 0.7 m below the base origin: it only removes stray returns)."""
     bn_momentum: float = 0.01
     """BatchNorm momentum of the PFN (PointPillars' 0.01: running stats settle in ~100 steps)."""
+
+    def __post_init__(self) -> None:
+        check_number("model.pillars.channels", self.channels, at_least=1)
+        _check_interval("model.pillars.z_range_m", self.z_range_m)
+        check_number("model.pillars.bn_momentum", self.bn_momentum, at_least=0.0, at_most=1.0)
 
 
 @dataclass(frozen=True)
@@ -53,6 +66,11 @@ class OccupancyConfig:
     heuristic: the lowest returns near the robot are mostly floor)."""
     stem_channels: tuple[int, ...] = (32, 64)
     """Widths of the 3×3 conv stem that replaces the pillars (not in the paper)."""
+
+    def __post_init__(self) -> None:
+        _check_interval("model.occupancy.band_above_floor_m", self.band_above_floor_m)
+        check_number("model.occupancy.floor_quantile", self.floor_quantile, above=0.0, at_most=1.0)
+        check_numbers("model.occupancy.stem_channels", self.stem_channels, at_least=1)
 
 
 @dataclass(frozen=True)
@@ -70,6 +88,18 @@ class BackboneConfig:
     """Width of the BEV feature map z (the paper's 64)."""
     bn_momentum: float = 0.01
     """BatchNorm momentum of the backbone."""
+
+    def __post_init__(self) -> None:
+        check_numbers("model.backbone.block_channels", self.block_channels, at_least=1)
+        check_numbers("model.backbone.block_layers", self.block_layers, non_empty=True, at_least=1)
+        if len(self.block_channels) != len(self.block_layers):
+            raise ConfigError(
+                f"model.backbone.block_channels={list(self.block_channels)} and block_layers="
+                f"{list(self.block_layers)}: expected one entry per block in each"
+            )
+        check_number("model.backbone.up_channels", self.up_channels, at_least=1)
+        check_number("model.backbone.out_channels", self.out_channels, at_least=1)
+        check_number("model.backbone.bn_momentum", self.bn_momentum, at_least=0.0, at_most=1.0)
 
 
 @dataclass(frozen=True)
@@ -97,6 +127,17 @@ class MotionHeadConfig:
     """Bins of an auxiliary heading classifier on the same BEV features (0: none, the paper's
     head; a deviation from the paper, trained by ``loss.heading_aux_weight``)."""
 
+    def __post_init__(self) -> None:
+        check_numbers("model.motion_head.hidden", self.hidden, at_least=1)
+        check_number("model.motion_head.num_components", self.num_components, at_least=1)
+        check_number(
+            "model.motion_head.init_mean_speed_mps", self.init_mean_speed_mps, at_least=0.0
+        )
+        check_number("model.motion_head.frame_axis_sigma_m", self.frame_axis_sigma_m, above=0.0)
+        check_number("model.motion_head.frame_moment_sigma_m", self.frame_moment_sigma_m, above=0.0)
+        if self.heading_aux_bins != 0:
+            check_number("model.motion_head.heading_aux_bins", self.heading_aux_bins, at_least=2)
+
 
 @dataclass(frozen=True)
 class FrequencyHeadConfig:
@@ -107,6 +148,16 @@ class FrequencyHeadConfig:
     kernels: tuple[int, ...] = (3, 3, 1)
     """Conv kernel sizes (the paper's [3, 3, 1]); BatchNorm after all but the last."""
 
+    def __post_init__(self) -> None:
+        check_numbers("model.frequency_head.channels", self.channels, non_empty=True, at_least=1)
+        check_numbers("model.frequency_head.kernels", self.kernels, at_least=1)
+        if len(self.channels) != len(self.kernels) or any(k % 2 == 0 for k in self.kernels):
+            raise ConfigError(
+                f"model.frequency_head.channels={list(self.channels)}, kernels="
+                f"{list(self.kernels)}: expected one odd kernel size per layer (the maps keep "
+                "their size)"
+            )
+
 
 @dataclass(frozen=True)
 class ModelConfig:
@@ -115,10 +166,12 @@ class ModelConfig:
     input: InputKind = "points"
     """``points``: PointPillars on the LiDAR scan; ``occupancy``: a CNN on its 2D occupancy
     image (the paper's BFF* input)."""
-    precision: Literal["float32", "bfloat16"] = "float32"
+    precision: Literal["float32", "bfloat16", "auto"] = "float32"
     """Arithmetic of the encoder, backbone and frequency head: ``bfloat16`` runs them under
-    autocast (about 2.5× faster to train on CPUs with AMX, and on recent GPUs); the motion
-    head, the geometry frame and every loss stay in float32."""
+    autocast (about 2.5× faster to train on CPUs with AMX, and on recent GPUs; about 7× slower
+    on CPUs without bfloat16 instructions, e.g. AVX2-only ones); ``auto`` is bfloat16 where the
+    device multiplies it natively (AMX or AVX512-BF16, a GPU with bfloat16) and float32
+    elsewhere. The motion head, the geometry frame and every loss stay in float32."""
     grid: BEVGrid = field(default_factory=BEVGrid)
     """The BEV crop and cells (20 m, 0.2 m → 100 × 100)."""
     pillars: PillarConfig = field(default_factory=PillarConfig)
@@ -154,11 +207,10 @@ class LossConfig:
     ``heading_aux_weight`` to 0 over this many steps (0: the full weight throughout)."""
 
     def __post_init__(self) -> None:
-        if self.heading_aux_weight < 0 or self.heading_aux_steps < 0:
-            raise ValueError(
-                "loss.heading_aux_weight and loss.heading_aux_steps must be >= 0, got "
-                f"{self.heading_aux_weight} and {self.heading_aux_steps}"
-            )
+        check_number("loss.frequency_weight", self.frequency_weight, at_least=0.0)
+        check_number("loss.grid_sampling_cell_m", self.grid_sampling_cell_m, above=0.0)
+        check_number("loss.heading_aux_weight", self.heading_aux_weight, at_least=0.0)
+        check_number("loss.heading_aux_steps", self.heading_aux_steps, at_least=0)
 
 
 @dataclass(frozen=True)
@@ -187,14 +239,13 @@ class OptimConfig:
     paper). Validation, ``best.ckpt`` and the final weights then use the average."""
 
     def __post_init__(self) -> None:
-        if self.warmup_steps < 0:
-            raise ValueError(f"optim.warmup_steps must be >= 0, got {self.warmup_steps}")
-        if not 0.0 <= self.ema_decay < 1.0:
-            raise ValueError(f"optim.ema_decay must be in [0, 1), got {self.ema_decay}")
-        if not 0.0 <= self.lr_final_fraction <= 1.0:
-            raise ValueError(
-                f"optim.lr_final_fraction must be in [0, 1], got {self.lr_final_fraction}"
-            )
+        check_number("optim.lr", self.lr, above=0.0)
+        check_number("optim.weight_decay", self.weight_decay, at_least=0.0)
+        check_number("optim.batch_size", self.batch_size, at_least=1)
+        check_number("optim.epochs", self.epochs, at_least=1)
+        check_number("optim.warmup_steps", self.warmup_steps, at_least=0)
+        check_number("optim.lr_final_fraction", self.lr_final_fraction, at_least=0.0, at_most=1.0)
+        check_number("optim.ema_decay", self.ema_decay, at_least=0.0, below=1.0)
 
 
 @dataclass(frozen=True)
@@ -205,6 +256,9 @@ class DataConfig:
     """Use every n-th LiDAR frame of a sequence as a training scan."""
     random_azimuth_rotation: bool = True
     """Rotate each training scan and its targets by a random yaw about the sensor."""
+
+    def __post_init__(self) -> None:
+        check_number("data.frame_stride", self.frame_stride, at_least=1)
 
 
 @dataclass(frozen=True)
@@ -225,9 +279,16 @@ class EgoNeMoConfig:
     """Scan selection and augmentation."""
 
     def __post_init__(self) -> None:
+        # Lightning's seed_everything (and numpy's legacy seeding) take an unsigned 32-bit seed.
+        check_number("seed", self.seed, at_least=0, at_most=2**32 - 1)
         if self.loss.frequency != "none" and self.model.frequency_head is None:
-            raise ValueError(
+            raise ConfigError(
                 f"loss.frequency={self.loss.frequency!r} needs model.frequency_head (it is null)"
+            )
+        if self.loss.heading_aux_weight > 0 and self.model.motion_head.heading_aux_bins == 0:
+            raise ConfigError(
+                f"loss.heading_aux_weight={self.loss.heading_aux_weight} needs "
+                "model.motion_head.heading_aux_bins >= 2 (it is 0)"
             )
 
 

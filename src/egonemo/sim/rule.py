@@ -19,10 +19,13 @@ from egonemo.data.motion import MOTION_SAMPLE_DTYPE
 from egonemo.errors import DataError
 from egonemo.sim.crowd import draw_style
 from egonemo.sim.navigation import build_grid
-from egonemo.sim.world import SequenceSpec, SimulateConfig, location_layout, start_crowd
-
-#: ``egonemo simulate`` leaves its resolved config in the dataset folder under this name.
-WORLD_CONFIG_FILE = "simulate.yaml"
+from egonemo.sim.world import (
+    WORLD_CONFIG_FILE,
+    SequenceSpec,
+    SimulateConfig,
+    location_layout,
+    start_crowd,
+)
 
 
 def load_world_config(world_dir: str | Path) -> SimulateConfig:

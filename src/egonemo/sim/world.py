@@ -8,7 +8,10 @@ of each other and of the order they run in, so ``workers=N`` writes the same byt
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
+import json
+import shutil
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -18,7 +21,15 @@ from typing import Any, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from egonemo.config import ConfigError
+from egonemo.config import (
+    ConfigError,
+    atomic_write_text,
+    config_hash,
+    config_to_dict,
+    load_config,
+    save_config,
+)
+from egonemo.errors import EgonemoError
 from egonemo.geometry import FloatArray, pose_from_xy_yaw
 from egonemo.jrdb_format import LIDARS, TEST_ROOTS, TRAIN_ROOTS
 from egonemo.sim.crowd import SIT, Crowd, CrowdConfig, LocationStyle, draw_style
@@ -42,6 +53,10 @@ from egonemo.sim.writer import (
 
 TRAIN_ROOT = TRAIN_ROOTS[0]
 TEST_ROOT = TEST_ROOTS[0]
+#: ``egonemo simulate`` leaves its resolved config in the dataset folder under this name.
+WORLD_CONFIG_FILE = "simulate.yaml"
+#: One small JSON file per finished sequence (its config hash and stats): what a rerun skips.
+DONE_DIR = ".simulated"
 SPLITS = (
     "train",
     "test_known",
@@ -399,26 +414,106 @@ def simulate_sequence(cfg: SimulateConfig, spec: SequenceSpec) -> SequenceStats:
 # --------------------------------------------------------------------------- dataset
 
 
+def world_config(cfg: SimulateConfig) -> SimulateConfig:
+    """The config as the world folder records it: where it went and how many processes wrote
+    it change no byte of the data, so they are left out."""
+    return dataclasses.replace(cfg, out=".", workers=1)
+
+
+def finished_sequences(cfg: SimulateConfig) -> dict[str, SequenceStats]:
+    """Sequences of ``cfg.out`` that a run with this config finished (their stats)."""
+    h = config_hash(world_config(cfg))
+    done: dict[str, SequenceStats] = {}
+    folder = Path(cfg.out) / DONE_DIR
+    if not folder.is_dir():
+        return done
+    for path in sorted(folder.glob("*.json")):
+        try:
+            raw = json.loads(path.read_text())
+            if raw["config_hash"] == h:
+                done[path.stem] = SequenceStats(*raw["stats"])
+        except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError):
+            continue  # a damaged marker: that sequence is simulated again
+    return done
+
+
 def simulate_dataset(
-    cfg: SimulateConfig, progress: Callable[[SequenceStats], None] | None = None
+    cfg: SimulateConfig,
+    progress: Callable[[SequenceStats], None] | None = None,
+    force: bool = False,
 ) -> list[SequenceStats]:
-    """Simulate every sequence of ``cfg`` (in parallel with ``cfg.workers``) and write splits."""
+    """Simulate every sequence of ``cfg`` (in parallel with ``cfg.workers``) and write splits.
+
+    Resumable: a sequence that a run with the same config finished is not simulated again (the
+    same seed gives the same bytes, so the result equals an uninterrupted run). A folder that
+    holds a world made with another config is refused unless ``force``, which replaces it.
+    """
     specs, splits = plan_dataset(cfg)
     out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
+    _claim_world_folder(cfg, force)
+    done = finished_sequences(cfg)
     results: dict[str, SequenceStats] = {}
-    if cfg.workers == 1:
-        for spec in specs:
-            results[spec.name] = simulate_sequence(cfg, spec)
+    for spec in specs:
+        if spec.name in done:
+            results[spec.name] = done[spec.name]
             if progress is not None:
-                progress(results[spec.name])
+                progress(done[spec.name])
+    todo = [spec for spec in specs if spec.name not in done]
+    h = config_hash(world_config(cfg))
+
+    def finish(stats: SequenceStats) -> None:
+        results[stats.sequence] = stats
+        body = {"config_hash": h, "stats": list(stats)}
+        atomic_write_text(out / DONE_DIR / f"{stats.sequence}.json", json.dumps(body) + "\n")
+        if progress is not None:
+            progress(stats)
+
+    if cfg.workers == 1:
+        for spec in todo:
+            finish(simulate_sequence(cfg, spec))
     else:
         with ProcessPoolExecutor(max_workers=cfg.workers) as pool:
-            futures = [pool.submit(simulate_sequence, cfg, spec) for spec in specs]
+            futures = [pool.submit(simulate_sequence, cfg, spec) for spec in todo]
             for future in as_completed(futures):
-                stats = future.result()
-                results[stats.sequence] = stats
-                if progress is not None:
-                    progress(stats)
+                finish(future.result())
     write_splits(out, splits)
     return [results[s.name] for s in specs]
+
+
+def _claim_world_folder(cfg: SimulateConfig, force: bool) -> None:
+    """Check that ``cfg.out`` is empty, new, or this config's world; record the config there."""
+    out = Path(cfg.out)
+    recorded = out / WORLD_CONFIG_FILE
+    mine = world_config(cfg)
+    if recorded.is_file():
+        try:
+            theirs: SimulateConfig | None = load_config(SimulateConfig, recorded)
+        except EgonemoError:
+            theirs = None  # unreadable: another config as far as we can tell
+        if theirs is None or config_hash(theirs) != config_hash(mine):
+            if not force:
+                differ = "unreadable" if theirs is None else _differences(theirs, mine)
+                raise ConfigError(
+                    f"{out} holds a world simulated with another config ({differ}); use "
+                    f"another --out, or --force to replace it"
+                )
+            for name in (TRAIN_ROOT, TEST_ROOT, "ground_truth", DONE_DIR):
+                shutil.rmtree(out / name, ignore_errors=True)
+            (out / "splits.yaml").unlink(missing_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
+    save_config(mine, recorded)
+
+
+def _differences(a: SimulateConfig, b: SimulateConfig, limit: int = 4) -> str:
+    """The keys whose values differ, dotted (``crowd.max_walkers``), at most ``limit``."""
+
+    def flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+        items: dict[str, Any] = {}
+        for k, v in d.items():
+            items.update(flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {prefix + k: v})
+        return items
+
+    fa, fb = flat(config_to_dict(a)), flat(config_to_dict(b))
+    keys = sorted(k for k in fa.keys() | fb.keys() if fa.get(k) != fb.get(k))
+    shown = ", ".join(f"{k}: {fa.get(k)!r} there, {fb.get(k)!r} here" for k in keys[:limit])
+    return shown + (f" and {len(keys) - limit} more" if len(keys) > limit else "")

@@ -14,7 +14,8 @@ the training runs: ``experiment.model.motion_head.heading_aux_bins=8`` and
   ``paper-bf16`` the same with ``model.precision=bfloat16``;
 * ``demo``: with ``egonemo.demo.DEMO_MODEL``, the demo's narrow network and CPU recipe (a
   4-block backbone 32-64-64-64 with layers 1-2-2-2 and 16 up channels, stride 8, receptive
-  field 45 cells; bfloat16); ``demo-fp32`` the same in float32;
+  field 45 cells; ``precision: auto``, i.e. bfloat16 where the CPU multiplies it natively);
+  ``demo-fp32`` and ``demo-bf16`` the same in float32 and in bfloat16 whatever the CPU;
 * ``demo-v1``: the demo's earlier network (3 blocks 32-64-64 of 2 convs, 32 up channels),
   float32.
 
@@ -74,6 +75,7 @@ HEADING_AUX = (
 
 #: The demo's network and recipe in float32 (the 4-block backbone, vector headings...).
 DEMO_FP32 = (*DEMO_MODEL, "experiment.model.precision=float32")
+DEMO_BF16 = (*DEMO_MODEL, "experiment.model.precision=bfloat16")
 
 #: The demo's earlier network: 3 blocks of 2 convs (32-64-64, 32 up channels), float32.
 DEMO_V1 = (
@@ -88,6 +90,7 @@ MODELS: dict[str, tuple[str, ...]] = {
     "paper-bf16": ("experiment.model.precision=bfloat16",),
     "demo-v1": DEMO_V1,
     "demo-fp32": DEMO_FP32,
+    "demo-bf16": DEMO_BF16,
     "demo": DEMO_MODEL,
 }
 """Model name → ``--set`` overrides on top of the preset (plus :data:`HEADING_AUX`)."""

@@ -352,3 +352,42 @@ def test_indexing_selects_batch_elements() -> None:
     sub = mix[1:3]
     assert sub.batch_shape == (2,)
     torch.testing.assert_close(sub.log_prob(1.0, 2.0), mix.log_prob(1.0, 2.0)[1:3])
+
+
+def test_log_prob_shapes_that_do_not_broadcast_name_the_shapes() -> None:
+    one = np.ones((2, 1))
+    mix = make_mix(one, one, 0 * one, 0.3 * one, 0.4 * one, 0 * one)
+    with pytest.raises(ValueError, match=r"speed \(3,\) and heading \(3,\) .* batch shape \(2,\)"):
+        mix.log_prob(np.ones(3), np.ones(3))
+    assert mix.log_prob(np.ones((4, 1)), np.zeros((4, 1))).shape == (4, 2)  # real broadcasts
+
+
+def test_overflowing_residual_gives_a_tiny_density_not_nan() -> None:
+    # u1 = 1e300 / 1e-10 overflows; with ρ = 0, ρ·u1 was 0·inf = NaN.
+    mix = make_mix([1.0], [1e300], [0.0], [1e-10], [0.4], [0.0])
+    lp = mix.log_prob(
+        torch.tensor(1.0, dtype=torch.float64), torch.tensor(0.0, dtype=torch.float64)
+    )
+    assert not torch.isnan(lp) and lp < -1e300
+
+
+def test_cliff_component_problems_by_hand() -> None:
+    from egonemo.mixture import cliff_component_problems
+
+    good = [0, 0, 1.0, 1.0, 0.2, 0.0, 0.0, 0.05, 0.5]
+    rows = np.array(
+        [
+            good,
+            [*good[:8], 0.0],  # weight 0
+            [*good[:4], -0.2, *good[5:]],  # negative variance
+            [*good[:5], 0.5, 0.5, *good[7:]],  # c² > var_a·var_s
+            [*good[:3], math.nan, *good[4:]],  # NaN speed
+            [*good[:4], 1e-300, 0.0, 0.0, 1e-300, 0.5],  # det underflows to 0
+        ]
+    )
+    problems = cliff_component_problems(rows).tolist()
+    assert problems[0] == "" and problems[1] == "a weight <= 0"
+    assert problems[2] == "a variance <= 0" and problems[3].startswith("a determinant <= 0")
+    assert problems[4] == "a NaN or infinite value" and problems[5].startswith("a determinant")
+    _, mix = SWGMM.from_cliff_rows(rows)
+    assert mix.batch_shape == (1,) and int((mix.weights > 0).sum()) == 1

@@ -15,6 +15,8 @@ order of the two steps does not matter; adding instead of subtracting puts the t
 
 from __future__ import annotations
 
+import math
+import re
 from pathlib import Path
 from typing import NamedTuple
 
@@ -58,9 +60,27 @@ CALIBRATION_KEYS = {
 }
 
 
+#: Frame indices are below this (nine digits: ~2 years of frames at 15 Hz).
+MAX_FRAME_INDEX = 10**9
+_FRAME_KEY = re.compile(r"([0-9]{1,9})(\.[A-Za-z]+)?")
+
+
 def frame_name(index: int, suffix: str = ".pcd") -> str:
     """``000123.pcd``: the zero-padded file and label key of a frame."""
     return f"{index:06d}{suffix}"
+
+
+def frame_index(key: object) -> int | None:
+    """The frame index of a key ``000123.pcd`` (or ``000123``, or the int 123); None if ``key``
+    is not one (negative, more than nine digits, not decimal digits)."""
+    if isinstance(key, bool):
+        return None
+    if isinstance(key, int):
+        return key if 0 <= key < MAX_FRAME_INDEX else None
+    if not isinstance(key, str):
+        return None
+    match = _FRAME_KEY.fullmatch(key)
+    return int(match.group(1)) if match else None
 
 
 def pointcloud_path(split_root: Path, lidar: str, sequence: str, index: int) -> Path:
@@ -85,3 +105,15 @@ def odometry_path(split_root: Path, sequence: str) -> Path:
 
 def rosbag_path(split_root: Path, sequence: str) -> Path:
     return split_root / "rosbags" / f"{sequence}.bag"
+
+
+def json_number(value: object) -> float | None:
+    """A finite float from a JSON value (a number, or a string holding one); None otherwise
+    (``NaN``, ``Infinity``, too large for a float, ``true``, objects, lists, null)."""
+    if isinstance(value, bool) or not isinstance(value, int | float | str):
+        return None
+    try:
+        number = float(value)
+    except (ValueError, OverflowError):
+        return None
+    return number if math.isfinite(number) else None

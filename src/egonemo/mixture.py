@@ -90,11 +90,14 @@ def _log_normal_2d(
     """log N of residuals under a correlated bivariate normal, in whitened form.
 
     With u₁ = d_s/σ_s and u₂ = (d_a/σ_a − ρ u₁)/√(1−ρ²), the Mahalanobis term is u₁² + u₂²
-    and no subtraction of large numbers happens even for |ρ| close to 1.
+    and no subtraction of large numbers happens even for |ρ| close to 1. The whitened residuals
+    are clamped below √(float max)/2, so a residual that overflows (a speed of 1e300 m/s against
+    a narrow component) gives a log density near -inf instead of NaN from ``0·inf``.
     """
+    limit = math.sqrt(torch.finfo(d_speed.dtype).max) / 2
     one_minus_rho2 = (1.0 - rho) * (1.0 + rho)
-    u1 = d_speed / std_speed
-    u2 = (d_heading / std_heading - rho * u1) / torch.sqrt(one_minus_rho2)
+    u1 = (d_speed / std_speed).clamp(-limit, limit)
+    u2 = ((d_heading / std_heading).clamp(-limit, limit) - rho * u1) / torch.sqrt(one_minus_rho2)
     return (
         -0.5 * (u1 * u1 + u2 * u2)
         - _LOG_2PI
@@ -303,6 +306,8 @@ class SWGMM:
         table = np.asarray(rows, dtype=float)
         if table.ndim != 2 or table.shape[1] < 9:
             raise ValueError(f"CLiFF rows must be (N, >=9), got shape {table.shape}")
+        if not np.isfinite(table[:, :2]).all():
+            raise ValueError("CLiFF rows need finite locations x, y (columns 0 and 1)")
         unique_xy, first_row, inverse = np.unique(
             table[:, :2], axis=0, return_index=True, return_inverse=True
         )
@@ -311,8 +316,7 @@ class SWGMM:
         rank[order] = np.arange(len(order))
         loc = rank[inverse.reshape(-1)]
         var_a, cov_ar, var_s = table[:, 4], 0.5 * (table[:, 5] + table[:, 6]), table[:, 7]
-        det = var_a * var_s - cov_ar**2
-        valid = (var_a > 0) & (var_s > 0) & (det > min_det) & (table[:, 8] > 0)
+        valid = cliff_component_problems(table, min_det=min_det) == ""
         rows_v = np.flatnonzero(valid)
         rows_v = rows_v[np.argsort(loc[rows_v], kind="stable")]
         loc_v = loc[rows_v]
@@ -330,6 +334,9 @@ class SWGMM:
         cov[loc_v, slot, 0, 0] = var_s[rows_v]
         cov[loc_v, slot, 1, 1] = var_a[rows_v]
         cov[loc_v, slot, 0, 1] = cov[loc_v, slot, 1, 0] = cov_ar[rows_v]
+        # Scaled by the largest first, so that weights near the float maximum cannot overflow.
+        largest = weights.max(-1, keepdims=True)
+        weights = np.divide(weights, largest, out=np.zeros_like(weights), where=largest > 0)
         totals = weights.sum(-1, keepdims=True)
         weights = np.divide(weights, totals, out=np.zeros_like(weights), where=totals > 0)
         mix = cls(weights, speed, heading, cov, windings=windings, validate=False)
@@ -422,6 +429,13 @@ class SWGMM:
         """
         s = _as_tensor(speed, like=self.log_weights)[..., None]  # (..., 1)
         a = _as_tensor(heading, like=self.log_weights)[..., None]
+        try:
+            np.broadcast_shapes(tuple(s.shape[:-1]), tuple(a.shape[:-1]), tuple(self.batch_shape))
+        except ValueError:
+            raise ValueError(
+                f"speed {tuple(s.shape[:-1])} and heading {tuple(a.shape[:-1])} do not "
+                f"broadcast with the mixtures' batch shape {tuple(self.batch_shape)}"
+            ) from None
         std_heading, rho = self.std_heading, self.rho
         if heading_std_rad is not None:
             if not heading_std_rad > 0:
@@ -603,6 +617,47 @@ class SWGMM:
             ]
         )
         return rows[rows[:, 8] > min_weight]
+
+
+def cliff_component_problems(rows: npt.ArrayLike, min_det: float = 0.0) -> np.ndarray:
+    """``(N,)`` str: why :meth:`SWGMM.from_cliff_rows` drops each row's component, ``""`` for
+    one it keeps. Rows ``(N, ≥9)`` are in the MATLAB CLiFF-map layout (see there)."""
+    table = np.asarray(rows, dtype=float)
+    var_a, var_s, weight = table[:, 4], table[:, 7], table[:, 8]
+    cov_ar = 0.5 * (table[:, 5] + table[:, 6])
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        det = var_a * var_s - cov_ar**2
+        rho = cov_ar / (np.sqrt(var_s) * np.sqrt(var_a))  # as SWGMM stores it
+        finite = np.isfinite(table[:, 2:9]).all(axis=1) & np.isfinite(det)
+        return np.select(
+            [~finite, weight <= 0, (var_a <= 0) | (var_s <= 0), (det <= min_det) | ~(abs(rho) < 1)],
+            [
+                "a NaN or infinite value",
+                "a weight <= 0",
+                "a variance <= 0",
+                f"a determinant <= {min_det:g} (not positive-definite, or too small for float64)",
+            ],
+            default="",
+        )
+
+
+def check_query_shapes(xy: TensorLike, speed: TensorLike, heading: TensorLike) -> int:
+    """M, for a field query of positions ``xy (M, 2)`` with ``speed`` and ``heading`` each
+    ``(M,)`` or a scalar; raises ValueError naming the shapes otherwise (a bare broadcast would
+    silently score one position's mixture against many velocities)."""
+    shapes = {"xy": _shape(xy), "speed": _shape(speed), "heading": _shape(heading)}
+    xy_shape = shapes["xy"]
+    m = int(xy_shape[0]) if len(xy_shape) == 2 and xy_shape[1] == 2 else None
+    if m is None or any(shapes[k] not in ((), (m,)) for k in ("speed", "heading")):
+        raise ValueError(
+            "log_prob needs positions xy (M, 2) and speed, heading (M,) (or scalars); got "
+            + ", ".join(f"{k} {v}" for k, v in shapes.items())
+        )
+    return m
+
+
+def _shape(value: TensorLike) -> tuple[int, ...]:
+    return tuple(value.shape) if isinstance(value, Tensor) else tuple(np.shape(np.asarray(value)))
 
 
 def _check_cov(cov: Tensor, weights_shape: torch.Size) -> None:

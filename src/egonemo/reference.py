@@ -15,7 +15,7 @@ import numpy.typing as npt
 import torch
 
 from egonemo.field import mixture_log_prob
-from egonemo.mixture import SWGMM
+from egonemo.mixture import SWGMM, check_query_shapes
 
 
 def fit_swgmm(
@@ -65,6 +65,7 @@ class ConstantField:
         heading: npt.ArrayLike,
         heading_std_rad: float | None = None,
     ) -> np.ndarray:
+        check_query_shapes(xy, speed, heading)
         return mixture_log_prob(self.mixture.reshape(1), speed, heading, heading_std_rad)
 
     def contains(self, xy: npt.ArrayLike) -> np.ndarray:

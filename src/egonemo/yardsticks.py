@@ -28,7 +28,7 @@ import torch
 
 from egonemo.field import mixture_log_prob
 from egonemo.geometry import wrap_angle
-from egonemo.mixture import SWGMM
+from egonemo.mixture import SWGMM, check_query_shapes
 
 #: Samples at or above this speed are "moving" (the issue's and the paper's walking people).
 MOVING_MIN_SPEED_MPS = 0.3
@@ -80,6 +80,7 @@ class SpeedFloor:
         heading: npt.ArrayLike,
         heading_std_rad: float | None = None,
     ) -> np.ndarray:
+        check_query_shapes(xy, speed, heading)
         z = (np.asarray(speed, dtype=float) - self.mean_speed_mps) / self.std_speed_mps
         out: np.ndarray = (
             -0.5 * z**2
@@ -143,6 +144,7 @@ class CellMap:
         heading: npt.ArrayLike,
         heading_std_rad: float | None = None,
     ) -> np.ndarray:
+        check_query_shapes(xy, speed, heading)
         return mixture_log_prob(self.query(xy), speed, heading, heading_std_rad)
 
     def contains(self, xy: npt.ArrayLike) -> np.ndarray:
@@ -326,6 +328,7 @@ class BaseFrameView:
         heading: npt.ArrayLike,
         heading_std_rad: float | None = None,
     ) -> np.ndarray:
+        check_query_shapes(xy, speed, heading)
         world_heading = wrap_angle(np.asarray(heading, dtype=float) + self.yaw_rad)
         return self.world_field.log_prob(self._to_world(xy), speed, world_heading, heading_std_rad)
 

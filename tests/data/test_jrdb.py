@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import egonemo
-from egonemo.data.jrdb import load_sequence
+from egonemo.data.jrdb import load_sequence, read_frames_pc, read_labels_3d
 from egonemo.errors import DataError
 from egonemo.geometry import pose_from_xy_yaw
 
@@ -154,3 +154,125 @@ def test_malformed_odometry_entry_names_file_and_frame(tmp_path: Path) -> None:
     odo_path.write_text(json.dumps(odo))
     with pytest.raises(DataError, match=rf"{fx.name}\.json, frame 000007\.pcd"):
         load_sequence(tmp_path, fx.name)
+
+
+def _labels_file(tmp_path: Path, labels: object) -> Path:
+    path = tmp_path / "labels.json"
+    path.write_text(json.dumps({"labels": labels}))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("labels", "match"),
+    [
+        ({"000003.pcd": ["pedestrian:1"]}, r"frame 000003\.pcd, label 0: expected an object"),
+        ({"000003.pcd": {"label_id": "pedestrian:1"}}, r"frame 000003\.pcd: expected a list"),
+        ({"000003.pcd": 5}, r"frame 000003\.pcd: expected a list of labels, got 5"),
+        ({"x.pcd": []}, r"frame key 'x\.pcd'"),
+    ],
+    ids=["label-is-a-string", "frame-is-an-object", "frame-is-a-number", "bad-frame-key"],
+)
+def test_malformed_labels_entry_names_file_and_frame(
+    tmp_path: Path, labels: object, match: str
+) -> None:
+    path = _labels_file(tmp_path, labels)
+    with pytest.raises(DataError, match=rf"labels {path}.*{match}"):
+        read_labels_3d(path)
+
+
+def _box(**fields: float) -> dict[str, object]:
+    box = {"cx": 1.0, "cy": 2.0, "cz": -0.2, "l": 0.5, "w": 0.5, "h": 1.7, "rot_z": 0.0}
+    return {"label_id": "pedestrian:4", "box": {**box, **fields}}
+
+
+@pytest.mark.parametrize(
+    ("fields", "match"),
+    [
+        ({"cx": math.nan}, "box field cx is nan"),
+        ({"rot_z": math.inf}, "box field rot_z is inf"),
+        ({"h": -1.0}, "box field h is -1.0; expected >= 0"),
+    ],
+    ids=["nan-cx", "inf-rot", "negative-height"],
+)
+def test_bad_box_field_names_file_frame_label_and_field(
+    tmp_path: Path, fields: dict[str, float], match: str
+) -> None:
+    path = _labels_file(tmp_path, {"000009.pcd": [_box(**fields)]})
+    with pytest.raises(
+        DataError, match=rf"{path}, frame 000009\.pcd, label 'pedestrian:4'.*{match}"
+    ):
+        read_labels_3d(path)
+
+
+def test_far_box_is_left_out_with_a_warning(tmp_path: Path) -> None:
+    # cx = 3e5 m made the world-frame frequency raster ~10^13 cells: a MemoryError.
+    from egonemo.data.records import RecordConfig, build_scan_records
+
+    from .jrdb_fixture import small_dataset
+
+    fx = small_dataset(tmp_path)
+    fx.boxes[5].append((9, (3e5, 0.0, -0.2, 0.5, 0.5, 1.7, 0.0)))
+    fx.boxes[6].append((8, (1.0, 1.0, -0.2, 40.0, 0.5, 1.7, 0.0)))  # 40 m long
+    fx.write(tmp_path)
+    seq = load_sequence(tmp_path, fx.name)
+    boxes = seq.boxes()
+    assert 9 not in boxes.track_id and 8 not in boxes.track_id
+    assert len(boxes.track_id) == 2 * 61
+    warning = next(w for w in seq.warnings if "left out" in w)
+    assert "left out 2 pedestrian boxes" in warning and "frame 5, pedestrian:9" in warning
+    assert len(build_scan_records(seq, RecordConfig()).records) == 4
+
+
+def test_timestamps_nan_and_duplicates_name_file_and_frame(tmp_path: Path) -> None:
+    path = tmp_path / "frames_pc.json"
+    entry = {"frame_id": 3, "timestamp": 1.0, "pointclouds": []}
+    path.write_text(json.dumps({"data": [{**entry, "timestamp": math.nan}]}))
+    with pytest.raises(DataError, match=rf"{path}, frame 3 \(entry 0\): timestamp is nan"):
+        read_frames_pc(path)
+    path.write_text(json.dumps({"data": [entry, {**entry, "frame_id": "000003"}]}))
+    with pytest.raises(DataError, match=r"frame 3 \(entry 1\): frame listed twice"):
+        read_frames_pc(path)
+    path.write_text(json.dumps({"data": ["000003"]}))
+    with pytest.raises(DataError, match=r"entry 0 is '000003' \(string\); expected an object"):
+        read_frames_pc(path)
+
+
+def test_nan_odometry_names_frame_and_field(tmp_path: Path) -> None:
+    fx = _moving_robot_fixture()
+    root = fx.write(tmp_path)
+    odo_path = root / "odometry" / f"{fx.name}.json"
+    odo = json.loads(odo_path.read_text())
+    odo["odometry"]["000007.pcd"]["position"]["y"] = math.nan
+    odo_path.write_text(json.dumps(odo))
+    with pytest.raises(DataError, match=r"frame 000007\.pcd: position\.y is nan"):
+        load_sequence(tmp_path, fx.name)
+
+
+def test_nan_calibration_names_the_field(tmp_path: Path) -> None:
+    fx = _moving_robot_fixture()
+    root = fx.write(tmp_path)
+    calib = root / "calibration" / "defaults.yaml"
+    calib.write_text(DEFAULTS_YAML.replace("[0, 0, 0.085]", "[0, .nan, 0.085]"))
+    with pytest.raises(DataError, match=r"calibrated\.lidar_upper_to_rgb\.rotation is \[0, nan"):
+        load_sequence(tmp_path, fx.name)
+
+
+@pytest.mark.parametrize(
+    "points",
+    [np.zeros((0, 4), np.float32), np.full((4, 4), np.nan, np.float32)],
+    ids=["empty", "all-nan"],
+)
+def test_empty_clouds_fail_the_sequence_not_make_records(
+    tmp_path: Path, points: np.ndarray
+) -> None:
+    from egonemo.data.records import RecordConfig, build_scan_records
+
+    fx = _moving_robot_fixture()
+    root = fx.write(tmp_path)
+    for f in fx.frame_ids:
+        write_pcd(root / "pointclouds" / "lower_velodyne" / fx.name / f"{f:06d}.pcd", points)
+    seq = load_sequence(tmp_path, fx.name)
+    with pytest.raises(DataError, match=r"frame 20: point cloud .*000020\.pcd holds no"):
+        seq.read_scan(1)
+    with pytest.raises(DataError, match=rf"{fx.name}: none of its 3 scans .* is readable"):
+        build_scan_records(seq, RecordConfig())

@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from egonemo.config import ConfigError
 from egonemo.data.jrdb import load_sequence
 from egonemo.data.motion import MotionConfig, motion_samples_from_tracks
 from egonemo.geometry import invert, pose_from_xy_yaw, transform_points
@@ -83,3 +84,28 @@ def test_no_tracks_gives_no_samples() -> None:
         np.zeros(0), np.zeros(0, int), np.zeros((0, 2)), MotionConfig()
     )
     assert len(result.samples) == 0 and result.num_single_frame_tracks == 0
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "allowed"),
+    [
+        ("sample_rate_hz", math.nan, "a finite number > 0"),
+        ("sample_rate_hz", 0.0, "a finite number > 0"),
+        ("velocity_window_s", math.inf, "a finite number > 0"),
+        ("smoothing_window_s", -0.1, "a finite number >= 0"),
+        ("max_gap_s", math.nan, "a number > 0 \\(inf allowed\\)"),
+    ],
+    ids=["nan-rate", "zero-rate", "inf-window", "negative-smoothing", "nan-gap"],
+)
+def test_motion_config_rejects_values_naming_field_and_range(
+    field: str, value: float, allowed: str
+) -> None:
+    with pytest.raises(ConfigError, match=rf"MotionConfig\.{field} is {value}; expected {allowed}"):
+        MotionConfig(**{field: value})
+
+
+def test_motion_config_inf_gap_never_cuts_a_track() -> None:
+    t = np.array([0.0, 0.1, 10.0, 10.1])
+    xy = np.column_stack([t, np.zeros(4)])
+    result = motion_samples_from_tracks(t, np.zeros(4, int), xy, MotionConfig(max_gap_s=math.inf))
+    assert result.num_single_frame_tracks == 0 and len(result.samples) >= 2

@@ -72,3 +72,68 @@ def test_garbage_and_missing_xyz(tmp_path: Path) -> None:
         read_pcd(noz)
     with pytest.raises(DataError, match="does not exist"):
         read_pcd(tmp_path / "nope.pcd")
+
+
+@pytest.mark.parametrize(
+    "points",
+    [np.zeros((0, 4), np.float32), np.full((5, 4), np.nan, np.float32)],
+    ids=["no-points", "all-nan"],
+)
+def test_cloud_without_a_finite_point_is_an_error(tmp_path: Path, points: np.ndarray) -> None:
+    path = tmp_path / "000007.pcd"
+    write_pcd(path, points)
+    with pytest.raises(DataError, match=r"000007\.pcd holds no (finite )?point"):
+        read_pcd(path)
+
+
+def test_empty_file_and_bad_header_give_one_line(tmp_path: Path) -> None:
+    empty = tmp_path / "empty.pcd"
+    empty.write_bytes(b"")
+    with pytest.raises(DataError, match=r"empty\.pcd is empty \(0 bytes\)") as err:
+        read_pcd(empty)
+    assert "\n" not in str(err.value)
+    header_only = tmp_path / "half.pcd"
+    header_only.write_text("VERSION 0.7\nFIELDS x y z\n")
+    with pytest.raises(DataError, match=r"half\.pcd .*header lacks SIZE, TYPE, COUNT") as err:
+        read_pcd(header_only)
+    assert "\n" not in str(err.value) and "pydantic" not in str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("header", "body", "match"),
+    [
+        ("POINTS 4000000000\nDATA binary_compressed", b"\x0a\0\0\0\xff\xff\xff\xff" + bytes(10),
+         "at most"),
+        ("POINTS 1000\nDATA binary_compressed", b"\x0a\0\0\0\xc0\x2e\0\0" + bytes(10), "corrupt"),
+        ("POINTS 1000\nDATA binary", bytes(100), "truncated"),
+    ],
+    ids=["claims-terabytes", "lzf-size-beyond-ratio", "binary-short"],
+)  # fmt: skip
+def test_header_claims_checked_before_reading(
+    tmp_path: Path, header: str, body: bytes, match: str
+) -> None:
+    path = tmp_path / "lies.pcd"
+    path.write_bytes(
+        b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\nHEIGHT 1\n"
+        + header.encode()
+        + b"\n"
+        + body
+    )
+    with pytest.raises(DataError, match=rf"lies\.pcd.*{match}"):
+        read_pcd(path)
+
+
+def test_multi_count_coordinate_is_an_error(tmp_path: Path) -> None:
+    path = tmp_path / "c.pcd"
+    path.write_text(
+        "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 2 1 1\nWIDTH 1\nHEIGHT 1\n"
+        "POINTS 1\nDATA ascii\n1 2 3 4\n"
+    )
+    with pytest.raises(DataError, match=r"c\.pcd: field x has COUNT 2; expected 1"):
+        read_pcd(path)
+
+
+def test_one_point_ascii_cloud(tmp_path: Path) -> None:
+    path = tmp_path / "one.pcd"
+    write_pcd(path, POINTS[:1], "ascii")
+    np.testing.assert_allclose(read_pcd(path).points, POINTS[:1])

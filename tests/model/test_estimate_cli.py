@@ -78,3 +78,30 @@ def test_errors_a_user_can_act_on(
     assert "nope.pcd does not exist" in capsys.readouterr().err
     assert main(["estimate", "--checkpoint", "no.ckpt", "--scan", str(scan), "--out", out]) == 2
     assert "no.ckpt does not exist" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("points", "message"),
+    [
+        (np.zeros((0, 4)), "holds no points"),
+        (np.full((50, 4), np.nan), "holds no finite point"),
+        (np.array([[15.0, 0.0, 0.0, 1.0], [0.0, -30.0, 1.0, 1.0]]), "none of its 2 points lies"),
+    ],
+    ids=["empty", "all-nan", "outside-the-crop"],
+)
+def test_a_scan_without_usable_points_fails_instead_of_writing_a_map(
+    files: tuple[Path, Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    points: np.ndarray,
+    message: str,
+) -> None:
+    ckpt, _ = files
+    scan = tmp_path / "bad.pcd"
+    PointCloud.from_xyzi_points(points.astype(np.float32)).save(scan)
+    out = tmp_path / "mod.csv"
+    args = ["estimate", "--checkpoint", str(ckpt), "--scan", str(scan), "--out", str(out)]
+    assert main([*args, "--device", "cpu"]) == 2
+    err = capsys.readouterr().err
+    assert "bad.pcd" in err and message in err
+    assert not out.exists()

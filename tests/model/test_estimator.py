@@ -119,3 +119,13 @@ def test_checkpoint_errors(tmp_path: Path, trained: tuple[Path, EgoNeMo, EgoNeMo
     torch.save(payload, mismatched)
     with pytest.raises(CheckpointError, match="lacks the keys step"):
         MoDEstimator.from_checkpoint(mismatched)
+
+
+def test_log_prob_rejects_velocities_that_do_not_match_positions(
+    trained: tuple[Path, EgoNeMo, EgoNeMoConfig],
+) -> None:
+    field = MoDEstimator.from_checkpoint(trained[0]).estimate(_cloud(6))
+    with pytest.raises(ValueError, match=r"xy \(1, 2\), speed \(3,\), heading \(3,\)"):
+        field.log_prob(np.zeros((1, 2)), np.ones(3), np.zeros(3))  # one position, 3 velocities
+    with pytest.raises(ValueError, match=r"xy \(2, 2\), speed \(3,\)"):
+        field.log_prob(np.zeros((2, 2)), np.ones(3), np.zeros(3))

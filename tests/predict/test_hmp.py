@@ -252,6 +252,20 @@ def test_types_and_errors():
         predict_trajectories(field, obs[0])
 
 
+def test_horizon_and_k_accept_integral_floats_only():
+    field = uniform_field(diag_mixture([1.0], [1.0], [0.0]))
+    obs = straight_walker(1.0, 0.0)[None]
+    np.testing.assert_array_equal(
+        predict_trajectories(field, obs, horizon=12.0, k=2.0),  # type: ignore[arg-type]
+        predict_trajectories(field, obs, horizon=12, k=2),
+    )
+    for bad in (12.5, -1, 0, math.nan, math.inf, "12", True):
+        with pytest.raises(ValueError, match=rf"horizon must be a whole number >= 1, got {bad!r}"):
+            predict_trajectories(field, obs, horizon=bad)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="k must be a whole number"):
+        rollout_hmp(field, obs, k=2.5)  # type: ignore[arg-type]
+
+
 def test_reweighted_modes_equal_the_library_posterior():
     gen = torch.Generator().manual_seed(0)
     mix = SWGMM.from_raw(torch.randn(40, 4, 6, generator=gen, dtype=torch.float64))

@@ -60,6 +60,26 @@ def read_pcd_base_frame(path: Path) -> np.ndarray:
     return read_pcd(path).points
 
 
+def check_points_in_crop(points: np.ndarray, source: str) -> None:
+    """Raise :class:`EgonemoError` unless some finite points ``(N, 3+)`` lie inside the crop.
+
+    Without one the model sees an empty grid and still predicts a plausible-looking map.
+    """
+    from egonemo.data.grid import CROP_HALF_M, in_crop
+
+    finite = points[np.isfinite(points[:, :3]).all(axis=1)]
+    if len(finite) == 0:
+        raise EgonemoError(f"{source} holds no finite point; expected x, y, z in the base frame")
+    inside = int(in_crop(finite).sum())
+    if inside == 0:
+        lo, hi = finite[:, :2].min(axis=0), finite[:, :2].max(axis=0)
+        raise EgonemoError(
+            f"{source}: none of its {len(finite)} points lies in the crop |x|, |y| < "
+            f"{CROP_HALF_M:g} m around the sensor (x in [{lo[0]:.1f}, {hi[0]:.1f}] m, y in "
+            f"[{lo[1]:.1f}, {hi[1]:.1f}] m); is it in the robot's base frame?"
+        )
+
+
 def export_grid(region_m: float, step_m: float) -> np.ndarray:
     """``(M, 2)`` centres of the ``step_m`` cells of the square ``region_m`` around the sensor."""
     n = round(region_m / step_m)
@@ -84,8 +104,11 @@ def run(args: argparse.Namespace) -> int:
             raise EgonemoError("--data needs --seq S and --frame F (a frame with a point cloud)")
         seq, index = scan_of_frame(args.data, args.seq, args.frame)
         points = seq.scan(index)
+        source = f"frame {args.frame} of sequence {args.seq}"
     else:
         points = read_pcd_base_frame(Path(args.scan))
+        source = f"scan {args.scan}"
+    check_points_in_crop(points, source)
     estimator = MoDEstimator.from_checkpoint(args.checkpoint, device=cfg.device)
     field = estimator.estimate(points)
     xy = export_grid(cfg.region_m, cfg.step_m)

@@ -182,8 +182,21 @@ def read_tracks_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.
             f"t_s,track_id,x,y (found {list(names)})"
         )
     table = np.atleast_1d(table)
-    t_s, x, y = (np.asarray(table[c], dtype=float) for c in ("t_s", "x", "y"))
-    return t_s, np.asarray(table["track_id"]), x, y
+    if len(table) == 0:
+        raise DataError(f"tracks file {path} has a header but no rows")
+    columns = {}
+    for c in ("t_s", "x", "y"):
+        try:
+            columns[c] = np.asarray(table[c], dtype=float)
+        except ValueError as err:
+            raise DataError(f"tracks file {path}: column {c} is not numeric ({err})") from err
+        bad = np.flatnonzero(~np.isfinite(columns[c]))
+        if len(bad):  # row 1 is the header, so data row i is line i + 2
+            raise DataError(
+                f"tracks file {path}: column {c} is empty, NaN or infinite on line {bad[0] + 2}"
+                + (f" (and {len(bad) - 1} more)" if len(bad) > 1 else "")
+            )
+    return columns["t_s"], np.asarray(table["track_id"]), columns["x"], columns["y"]
 
 
 def load_cliff_field(path: Path, radius_m: float) -> MoDField:

@@ -15,6 +15,7 @@ field has no support: ``contains`` is False there and the density is 0 (log dens
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -22,9 +23,10 @@ import numpy.typing as npt
 import torch
 from scipy.spatial import cKDTree
 
+from egonemo.data.trajectories import read_numeric_csv
 from egonemo.errors import DataError
 from egonemo.field import mixture_log_prob
-from egonemo.mixture import SWGMM
+from egonemo.mixture import SWGMM, check_query_shapes, cliff_component_problems
 
 NEMO_COLUMNS = (
     "x",
@@ -46,6 +48,8 @@ class CliffMap:
             raise ValueError("radius_m must be positive")
         self.locations_xy = np.asarray(locations_xy, dtype=float)
         self.radius_m = radius_m
+        self.warnings: list[str] = []
+        """Problems found while loading (dropped components), one line each."""
         self._tree = cKDTree(self.locations_xy)
         arr = mixtures.to_numpy()
         k = arr.weights.shape[-1]
@@ -80,30 +84,37 @@ class CliffMap:
         heading: npt.ArrayLike,
         heading_std_rad: float | None = None,
     ) -> np.ndarray:
+        """Log density ``(M,)`` of velocities (m/s, rad) ``(M,)`` observed at ``xy (M, 2)``."""
+        check_query_shapes(xy, speed, heading)
         return mixture_log_prob(self.query(xy), speed, heading, heading_std_rad)
 
 
+MATLAB_COLUMNS = ("x", "y", "θ", "ρ", "c_θθ", "c_θρ", "c_ρθ", "c_ρρ", "w")
+"""The columns of the MATLAB layout that are read (more, such as the ratios, are ignored)."""
+
+
 def read_cliff_rows(path: Path) -> np.ndarray:
-    """CLiFF-map rows ``(N, ≥9)`` in the MATLAB layout from either CSV layout."""
+    """CLiFF-map rows ``(N, ≥9)`` in the MATLAB layout from either CSV layout.
+
+    Raises :class:`DataError` naming the file for one that is not comma-separated numbers, has
+    too few columns, or a NaN or infinite value (naming its line and column) in a column read.
+    """
     path = Path(path)
-    try:
-        first = path.read_text().split("\n", 1)[0]
-    except OSError as err:
-        raise DataError(f"cannot read CLiFF-map {path}: {err.strerror}") from err
-    names = [n.strip().lower() for n in first.split(",")]
-    try:
-        [float(n) for n in names]
-        header = False
-    except ValueError:
-        header = True
-    try:
-        table = np.loadtxt(path, delimiter=",", skiprows=int(header), ndmin=2)
-    except ValueError as err:
-        raise DataError(f"CLiFF-map {path}: expected comma-separated numbers ({err})") from err
-    if header and all(n in names for n in NEMO_COLUMNS):
+    csv = read_numeric_csv(path, "CLiFF-map")
+    names, table = csv.names or (), csv.values
+    if len(table) == 0:
+        raise DataError(f"CLiFF-map {path} has no rows")
+    if csv.names is not None and all(n in names for n in NEMO_COLUMNS):
         col = {n: names.index(n) for n in NEMO_COLUMNS}
+        if table.shape[1] < len(names):
+            raise DataError(
+                f"CLiFF-map {path}: the header names {len(names)} columns, the rows hold "
+                f"{table.shape[1]}"
+            )
+        csv.check_finite(col, "CLiFF-map")
         var_s, var_a = table[:, col["var_speed"]], table[:, col["var_motion_angle"]]
-        cov = table[:, col["coef"]] * np.sqrt(np.clip(var_s * var_a, 0, None))
+        with np.errstate(over="ignore", invalid="ignore"):  # huge variances: dropped later
+            cov = table[:, col["coef"]] * np.sqrt(np.clip(var_s * var_a, 0, None))
         return np.column_stack(
             [
                 table[:, col["x"]],
@@ -122,13 +133,31 @@ def read_cliff_rows(path: Path) -> np.ndarray:
             f"CLiFF-map {path}: expected columns x, y, θ, ρ, c_θθ, c_θρ, c_ρθ, c_ρρ, w "
             f"(or the NeMo-map header {', '.join(NEMO_COLUMNS)}); found {table.shape[1]} columns"
         )
+    csv.check_finite({n: i for i, n in enumerate(MATLAB_COLUMNS)}, "CLiFF-map")
     return table
 
 
 def load_cliff_map(path: str | Path, radius_m: float = 1.0) -> CliffMap:
-    """A CLiFF-map CSV as a MoDField with nearest-location lookup within ``radius_m``."""
+    """A CLiFF-map CSV as a MoDField with nearest-location lookup within ``radius_m``.
+
+    Components that cannot be a Gaussian (a variance ≤ 0, a covariance that is not
+    positive-definite, a weight ≤ 0) are dropped, as NeMo-map's evaluation does; how many and
+    why is in the map's ``warnings`` and issued as a :class:`UserWarning`.
+    """
     rows = read_cliff_rows(Path(path))
-    if len(rows) == 0:
-        raise DataError(f"CLiFF-map {path} has no rows")
+    problems = cliff_component_problems(rows)
     locations, mixtures = SWGMM.from_cliff_rows(rows)
-    return CliffMap(locations, mixtures, radius_m)
+    cliff = CliffMap(locations, mixtures, radius_m)
+    dropped = problems != ""
+    if dropped.any():
+        reasons, counts = np.unique(problems[dropped], return_counts=True)
+        empty = int((mixtures.to_numpy().weights.sum(-1) == 0).sum())
+        message = (
+            f"CLiFF-map {path}: dropped {int(dropped.sum())} of {len(rows)} components ("
+            + ", ".join(f"{c} with {r}" for r, c in zip(reasons, counts, strict=True))
+            + ")"
+            + (f"; {empty} locations are left with none (log density -inf there)" if empty else "")
+        )
+        cliff.warnings.append(message)
+        warnings.warn(message, UserWarning, stacklevel=2)
+    return cliff

@@ -12,6 +12,13 @@ scores at its four 0.1 m sub-cell centres (base-frame offsets ±0.05 m), each lo
 world-frame map (nearest cell) through the scan's pose. So normalisation happens before pooling,
 and a BEV cell is the mean of the 2 × 2 0.1 m cells it covers when the scan's yaw is a multiple
 of 90°.
+
+The raster spans every box of the sequence, so one box far off (a label at 300 km, a pose that
+jumps) would make it astronomically large: the readers leave out boxes beyond
+:data:`MAX_BOX_RANGE_M` of the sensor or larger than :data:`MAX_BOX_EXTENT_M`
+(:func:`implausible_boxes`), and :func:`footprint_histogram` refuses a raster of more than
+:data:`MAX_RASTER_CELLS` cells with a :class:`~egonemo.errors.DataError` instead of a
+``MemoryError``.
 """
 
 from __future__ import annotations
@@ -22,7 +29,35 @@ import numpy as np
 
 from egonemo.data.grid import BEV_CELL_M, FREQUENCY_CELL_M, cell_centres
 from egonemo.data.sequence import Boxes
+from egonemo.errors import DataError
 from egonemo.geometry import transform_points
+
+MAX_BOX_RANGE_M = 100.0
+"""Boxes whose centre is farther than this from the sensor of their frame (horizontally) are
+left out by the readers: beyond a VLP-16's range, so not a pedestrian the robot saw."""
+MAX_BOX_EXTENT_M = 10.0
+"""Boxes longer or wider than this are left out by the readers (a pedestrian is < 2 m)."""
+MAX_RASTER_CELLS = 50_000_000
+"""Most cells of the world raster (5 km² at 0.1 m, 400 MB of counts)."""
+_MAX_FOOTPRINT_CELLS = 1_000_000
+"""Most cells one box's footprint may cover."""
+
+
+def implausible_boxes(
+    centre_base_xy: np.ndarray, length_m: np.ndarray, width_m: np.ndarray
+) -> np.ndarray:
+    """``(B,)`` bool: boxes the readers leave out, from their centres ``(B, 2)`` in the base
+    frame of their frame and their sizes ``(B,)``: farther than :data:`MAX_BOX_RANGE_M` from
+    the sensor, larger than :data:`MAX_BOX_EXTENT_M`, or not finite."""
+    xy = np.asarray(centre_base_xy, dtype=float)
+    length, width = np.asarray(length_m, dtype=float), np.asarray(width_m, dtype=float)
+    with np.errstate(over="ignore", invalid="ignore"):
+        ok = (
+            (np.hypot(xy[:, 0], xy[:, 1]) <= MAX_BOX_RANGE_M)
+            & (length <= MAX_BOX_EXTENT_M)
+            & (width <= MAX_BOX_EXTENT_M)
+        )
+    return np.asarray(~ok)
 
 
 class WorldHistogram(NamedTuple):
@@ -39,12 +74,32 @@ def footprint_histogram(boxes: Boxes, cell_m: float = FREQUENCY_CELL_M) -> World
     """Accumulate box footprints ``(B,)`` into a world-frame count histogram."""
     if len(boxes.t_s) == 0:
         return WorldHistogram(np.zeros((1, 1), np.float32), np.zeros(2), cell_m)
+    for name, values in (
+        ("xy_world", boxes.xy_world),
+        ("yaw_world", boxes.yaw_world),
+        ("length_m", boxes.length_m),
+        ("width_m", boxes.width_m),
+    ):
+        if not np.isfinite(values).all():
+            raise DataError(f"footprint histogram: boxes' {name} holds NaN or infinite values")
     half_diag = float(np.max(np.hypot(boxes.length_m, boxes.width_m))) / 2
+    reach = int(np.ceil(half_diag / cell_m)) + 1
+    if (2 * reach + 1) ** 2 > _MAX_FOOTPRINT_CELLS:
+        raise DataError(
+            f"footprint histogram: a box {2 * half_diag:.3g} m across covers more than "
+            f"{_MAX_FOOTPRINT_CELLS} cells of {cell_m} m; expected pedestrian-sized boxes"
+        )
     lo = np.floor((boxes.xy_world.min(axis=0) - half_diag) / cell_m - 1) * cell_m
     hi = boxes.xy_world.max(axis=0) + half_diag + cell_m
-    shape = np.ceil((hi - lo) / cell_m).astype(int)[::-1]  # (H, W)
+    span = hi - lo
+    if float(np.prod(span / cell_m)) > MAX_RASTER_CELLS:
+        raise DataError(
+            f"footprint histogram: the boxes span {span[0]:.3g} m x {span[1]:.3g} m in the world "
+            f"frame, more than {MAX_RASTER_CELLS} cells of {cell_m} m; is a box or a pose far "
+            "off (check the labels and the odometry)?"
+        )
+    shape = np.ceil(span / cell_m).astype(int)[::-1]  # (H, W)
     counts = np.zeros(int(shape[0] * shape[1]), np.float64)
-    reach = int(np.ceil(half_diag / cell_m)) + 1
     off = np.arange(-reach, reach + 1)
     oy, ox = np.meshgrid(off, off, indexing="ij")
     offsets = np.stack([ox.ravel(), oy.ravel()], axis=-1)  # (K, 2) in (ix, iy)

@@ -9,12 +9,20 @@ Frames: ``frames_pc.json`` lists the frames that have clouds (all of them in rea
 frame index from 0; a label frame that is not listed takes its time from the listed timestamps
 interpolated linearly over ``frame_id`` (exact for real JRDB) and its pose from odometry at that
 frame when present, else SE(2)-interpolated between the nearest frames with odometry.
+
+Corrupt input: every reader raises :class:`~egonemo.errors.DataError` naming the file, the
+frame or entry, the label and the field, and what was expected (a NaN or infinite number, a
+label that is not an object, a frame listed twice...). A scan none of whose points is finite
+is an error naming the frame and file. Pedestrian boxes farther than
+:data:`~egonemo.data.frequency.MAX_BOX_RANGE_M` from the sensor or larger than
+:data:`~egonemo.data.frequency.MAX_BOX_EXTENT_M` are left out with a warning.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -22,6 +30,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import yaml
 
+from egonemo.data.frequency import MAX_BOX_EXTENT_M, MAX_BOX_RANGE_M, implausible_boxes
 from egonemo.data.motion import MotionConfig
 from egonemo.data.odometry import (
     DEFAULT_ODOMETRY_TOPIC,
@@ -37,11 +46,14 @@ from egonemo.jrdb_format import (
     CALIBRATION_KEYS,
     JRDB_CALIBRATION,
     LIDARS,
+    MAX_FRAME_INDEX,
     TEST_ROOTS,
     TRAIN_ROOTS,
     LidarCalibration,
     calibration_path,
+    frame_index,
     frames_pc_path,
+    json_number,
     labels_3d_path,
     odometry_path,
     rosbag_path,
@@ -99,46 +111,87 @@ def read_calibration(split_root: Path) -> tuple[dict[str, LidarCalibration], lis
     path = calibration_path(split_root)
     if not path.is_file():
         return dict(JRDB_CALIBRATION), [f"{path} missing; using the released JRDB calibration"]
+    expected = (
+        "expected calibrated.{lidar_upper_to_rgb,lidar_lower_to_rgb}.{translation,rotation} "
+        "(3 numbers each)"
+    )
     try:
-        raw = yaml.safe_load(path.read_text())
-        section = raw["calibrated"]
-        calib = {}
-        for lidar, key in CALIBRATION_KEYS.items():
-            entry = section[key]
-            t = tuple(float(v) for v in entry["translation"])
-            r = tuple(float(v) for v in entry["rotation"])
-            if len(t) != 3 or len(r) != 3:
-                raise ValueError(f"{key}: translation and rotation need 3 values each")
-            calib[lidar] = LidarCalibration((t[0], t[1], t[2]), (r[0], r[1], r[2]))
-    except (yaml.YAMLError, KeyError, TypeError, ValueError) as err:
-        raise DataError(
-            f"calibration {path}: expected calibrated.{{lidar_upper_to_rgb,lidar_lower_to_rgb}}"
-            f".{{translation,rotation}} (3 numbers each): {err}"
-        ) from err
+        raw = yaml.safe_load(path.read_bytes())
+    except (OSError, yaml.YAMLError, ValueError, RecursionError) as err:
+        problem = getattr(err, "strerror", None) or " ".join(str(err).split())[:300]
+        raise DataError(f"calibration {path} is not readable YAML ({problem}); {expected}") from err
+    section = raw.get("calibrated") if isinstance(raw, Mapping) else None
+    if not isinstance(section, Mapping):
+        raise DataError(f"calibration {path}: no 'calibrated' mapping; {expected}")
+    calib = {}
+    for lidar, key in CALIBRATION_KEYS.items():
+        entry = section.get(key)
+        if not isinstance(entry, Mapping):
+            raise DataError(f"calibration {path}: calibrated.{key} missing; {expected}")
+        values = {}
+        for name in ("translation", "rotation"):
+            triple = _three_numbers(entry.get(name))
+            if triple is None:
+                raise DataError(
+                    f"calibration {path}: calibrated.{key}.{name} is {_short(entry.get(name))}; "
+                    "expected 3 finite numbers"
+                )
+            values[name] = triple
+        calib[lidar] = LidarCalibration(values["translation"], values["rotation"])
     return calib, []
 
 
+def _three_numbers(value: object) -> tuple[float, float, float] | None:
+    if not isinstance(value, list) or len(value) != 3:
+        return None
+    a, b, c = (json_number(v) for v in value)
+    return None if a is None or b is None or c is None else (a, b, c)
+
+
 def read_frames_pc(path: Path) -> list[FrameEntry]:
-    """Entries of a ``frames_pc.json``, sorted by frame id (``frame_id`` string or int)."""
+    """Entries of a ``frames_pc.json``, sorted by frame id (``frame_id`` string or int).
+
+    Raises :class:`DataError` naming the file and the entry or frame for a malformed entry, a
+    timestamp that is not a finite number, or a frame listed twice.
+    """
     raw = _read_json(path, "timestamps")
     data = raw.get("data") if isinstance(raw, Mapping) else None
     if not isinstance(data, list):
         raise DataError(f'timestamps {path}: expected {{"data": [...]}}')
     entries = []
+    first_entry: dict[int, int] = {}
     for n, item in enumerate(data):
-        try:
-            frame_id = int(item["frame_id"])
-            clouds = item.get("pointclouds") or []
-            stamp = item.get("timestamp")
-            if stamp is None and clouds:
-                stamp = clouds[0]["timestamp"]
-            files = {str(c["name"]): os.path.basename(str(c["url"])) for c in clouds}
-            entries.append(FrameEntry(frame_id, float(stamp), files))
-        except (KeyError, TypeError, ValueError) as err:
+        where = f"timestamps {path}: entry {n}"
+        if not isinstance(item, Mapping):
             raise DataError(
-                f"timestamps {path}: entry {n} needs frame_id, timestamp and pointclouds "
-                f"[{{name, url}}] ({err!r})"
-            ) from err
+                f"{where} is {_short(item)}; expected an object with frame_id, timestamp and "
+                "pointclouds [{name, url}]"
+            )
+        frame_id = frame_index(item.get("frame_id"))
+        if frame_id is None:
+            raise DataError(
+                f"{where}: frame_id {_short(item.get('frame_id'))} is not a frame index "
+                f"(an integer 0 ≤ i < {MAX_FRAME_INDEX}, or its digits)"
+            )
+        where = f"timestamps {path}, frame {frame_id} (entry {n})"
+        if frame_id in first_entry:
+            raise DataError(f"{where}: frame listed twice (also entry {first_entry[frame_id]})")
+        first_entry[frame_id] = n
+        clouds = item.get("pointclouds") or []
+        if not isinstance(clouds, list) or not all(
+            isinstance(c, Mapping) and "name" in c and "url" in c for c in clouds
+        ):
+            raise DataError(f"{where}: pointclouds is {_short(clouds)}; expected [{{name, url}}]")
+        stamp = item.get("timestamp")
+        if stamp is None and clouds:
+            stamp = clouds[0].get("timestamp")
+        timestamp_s = json_number(stamp)
+        if timestamp_s is None:
+            raise DataError(
+                f"{where}: timestamp is {_short(stamp)}; expected a finite number of seconds"
+            )
+        files = {str(c["name"]): os.path.basename(str(c["url"])) for c in clouds}
+        entries.append(FrameEntry(frame_id, timestamp_s, files))
     return sorted(entries, key=lambda e: e.frame_id)
 
 
@@ -149,8 +202,17 @@ class RawLabels(NamedTuple):
     """(B, 7) cx, cy, cz, l, w, h, rot_z in the base frame of the label frame."""
 
 
+BOX_FIELDS = ("cx", "cy", "cz", "l", "w", "h", "rot_z")
+"""The fields of a ``labels_3d`` box; ``l, w, h`` must be ≥ 0, all finite."""
+_TRACK_NUMBER = re.compile(r"[0-9]{1,18}")
+
+
 def read_labels_3d(path: Path) -> RawLabels:
-    """Pedestrian boxes of a ``labels_3d/<seq>.json`` (label ids ``pedestrian:<int>``)."""
+    """Pedestrian boxes of a ``labels_3d/<seq>.json`` (label ids ``pedestrian:<int>``).
+
+    Raises :class:`DataError` naming the file, frame, label and field for a malformed entry, a
+    box field that is not a finite number, or a negative size.
+    """
     raw = _read_json(path, "labels")
     table = raw.get("labels") if isinstance(raw, Mapping) else None
     if not isinstance(table, Mapping):
@@ -159,24 +221,43 @@ def read_labels_3d(path: Path) -> RawLabels:
     tracks: list[int] = []
     boxes: list[list[float]] = []
     for key, labels in table.items():
-        try:
-            frame = int(str(key).rsplit(".", 1)[0])
-        except ValueError:
-            raise DataError(f"labels {path}: frame key {key!r} is not NNNNNN.pcd") from None
-        for label in labels:
+        frame = frame_index(key)
+        if frame is None:
+            raise DataError(f"labels {path}: frame key {_short(key)} is not NNNNNN.pcd")
+        if not isinstance(labels, list):
+            raise DataError(
+                f"labels {path}, frame {key}: expected a list of labels, got {_short(labels)}"
+            )
+        for n, label in enumerate(labels):
+            if not isinstance(label, Mapping):
+                raise DataError(
+                    f"labels {path}, frame {key}, label {n}: expected an object with label_id "
+                    f"and box, got {_short(label)}"
+                )
             label_id = str(label.get("label_id", ""))
             kind, _, number = label_id.rpartition(":")
             if not kind.lower().startswith("pedestrian"):
                 continue
-            try:
-                b = label["box"]
-                box = [float(b[k]) for k in ("cx", "cy", "cz", "l", "w", "h", "rot_z")]
-                track = int(number)
-            except (KeyError, TypeError, ValueError) as err:
+            where = f"labels {path}, frame {key}, label {label_id!r}"
+            if not _TRACK_NUMBER.fullmatch(number):
+                raise DataError(f"{where}: expected label_id pedestrian:<int>")
+            track = int(number)
+            box_raw = label.get("box")
+            if not isinstance(box_raw, Mapping):
                 raise DataError(
-                    f"labels {path}, frame {key}, label {label_id!r}: expected box "
-                    f"{{cx, cy, cz, l, w, h, rot_z}} and label_id pedestrian:<int> ({err!r})"
-                ) from err
+                    f"{where}: box is {_short(box_raw)}; expected {{{', '.join(BOX_FIELDS)}}}"
+                )
+            box = []
+            for field in BOX_FIELDS:
+                value = json_number(box_raw.get(field))
+                if value is None:
+                    raise DataError(
+                        f"{where}: box field {field} is {_short(box_raw.get(field))}; expected a "
+                        "finite number"
+                    )
+                if field in ("l", "w", "h") and value < 0:
+                    raise DataError(f"{where}: box field {field} is {value}; expected >= 0")
+                box.append(value)
             frames.append(frame)
             tracks.append(track)
             boxes.append(box)
@@ -189,13 +270,25 @@ def read_labels_3d(path: Path) -> RawLabels:
 
 def _read_json(path: Path, what: str) -> Any:
     try:
-        return json.loads(Path(path).read_text())
+        return json.loads(Path(path).read_bytes())
     except FileNotFoundError:
         raise DataError(f"{what} file {path} does not exist") from None
     except OSError as err:
         raise DataError(f"cannot read {what} file {path}: {err.strerror}") from err
-    except json.JSONDecodeError as err:
-        raise DataError(f"{what} file {path} is not valid JSON: {err}") from err
+    except (ValueError, RecursionError) as err:  # JSONDecodeError, UnicodeDecodeError, depth
+        problem = " ".join(str(err).split())[:200] or type(err).__name__
+        raise DataError(f"{what} file {path} is not valid JSON: {problem}") from err
+
+
+def _short(value: object, limit: int = 60) -> str:
+    """``repr`` of a JSON value, cut to ``limit`` characters, with its JSON type."""
+    kind = {dict: "object", list: "list", str: "string", type(None): "null", bool: "bool"}.get(
+        type(value), "number" if isinstance(value, int | float) else type(value).__name__
+    )
+    text = repr(value)
+    if len(text) > limit:
+        text = text[: limit - 3] + "..."
+    return f"{text} ({kind})"
 
 
 def _interp_extrapolate(x_known: np.ndarray, y_known: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -322,7 +415,10 @@ class JrdbSequence(Sequence):
         clouds = []
         dropped = 0
         for lidar, path in self._cloud_files[i].items():
-            cloud = read_pcd(path)
+            try:
+                cloud = read_pcd(path)
+            except DataError as err:
+                raise DataError(f"frame {int(self.frame_ids[i])}: {err}") from err
             dropped += cloud.num_dropped
             pts = cloud.points.copy()
             pts[:, :3] = transform_points(self._base_T_lidar[lidar], pts[:, :3])
@@ -339,6 +435,16 @@ class JrdbSequence(Sequence):
             self.warnings.append(f"labels {self.labels_file} missing (expected for JRDB test)")
             return Boxes.empty()
         raw = read_labels_3d(self.labels_file)
+        far = implausible_boxes(raw.box[:, :2], raw.box[:, 3], raw.box[:, 4])
+        if far.any():
+            first = int(np.flatnonzero(far)[0])
+            self.warnings.append(
+                f"labels {self.labels_file}: left out {int(far.sum())} pedestrian boxes farther "
+                f"than {MAX_BOX_RANGE_M:g} m from the sensor or larger than {MAX_BOX_EXTENT_M:g} m"
+                f" (first: frame {int(raw.frame_id[first])}, pedestrian:{int(raw.track_id[first])}"
+                f", cx, cy, l, w = {', '.join(f'{v:.6g}' for v in raw.box[first, [0, 1, 3, 4]])})"
+            )
+            raw = RawLabels(raw.frame_id[~far], raw.track_id[~far], raw.box[~far])
         if len(raw.frame_id) == 0:
             return Boxes.empty()
         frames, inverse = np.unique(raw.frame_id, return_inverse=True)

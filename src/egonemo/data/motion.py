@@ -10,11 +10,13 @@ pieces with a single frame give no velocity and are skipped (and counted).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
+from egonemo.config import ConfigError
 from egonemo.geometry import wrap_angle
 
 MOTION_SAMPLE_DTYPE = np.dtype(
@@ -44,10 +46,24 @@ class MotionConfig:
     """A track is split where consecutive observations are further apart than this."""
 
     def __post_init__(self) -> None:
-        if self.velocity_window_s <= 0 or self.sample_rate_hz <= 0 or self.max_gap_s <= 0:
-            raise ValueError("velocity_window_s, sample_rate_hz and max_gap_s must be positive")
-        if self.smoothing_window_s < 0:
-            raise ValueError("smoothing_window_s must be >= 0")
+        rules = {  # field: (smallest allowed, whether it may equal it, whether +inf is allowed)
+            "velocity_window_s": (0.0, False, False),
+            "smoothing_window_s": (0.0, True, False),
+            "sample_rate_hz": (0.0, False, False),
+            "max_gap_s": (0.0, False, True),  # inf: never cut a track
+        }
+        for name, (low, closed, inf_ok) in rules.items():
+            value = getattr(self, name)
+            number = isinstance(value, int | float) and not isinstance(value, bool)
+            ok = number and not math.isnan(value) and (value >= low if closed else value > low)
+            if ok and math.isinf(value) and not inf_ok:
+                ok = False
+            if not ok:
+                bound = f"{'>=' if closed else '>'} {low:g}"
+                allowed = (
+                    f"a number {bound} (inf allowed)" if inf_ok else f"a finite number {bound}"
+                )
+                raise ConfigError(f"MotionConfig.{name} is {value!r}; expected {allowed}")
 
 
 class MotionResult(NamedTuple):

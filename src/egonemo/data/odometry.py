@@ -23,18 +23,28 @@ from egonemo.geometry import (
     pose_from_xy_yaw,
     yaw_from_pose,
 )
+from egonemo.jrdb_format import frame_index, json_number
 
 DEFAULT_ODOMETRY_TOPIC = "segway/feedback/wheel_odometry"
 
 
+MAX_POSITION_M = 1e6
+"""Odometry positions beyond this many metres from the origin are rejected as corrupt."""
+
+
 def read_hst_odometry(path: Path) -> dict[int, np.ndarray]:
-    """Poses ``(4, 4)`` keyed by frame index from an HST-style odometry JSON."""
+    """Poses ``(4, 4)`` keyed by frame index from an HST-style odometry JSON.
+
+    Raises :class:`DataError` naming the file, frame and field for a malformed entry, a value
+    that is not a finite number, a position beyond :data:`MAX_POSITION_M` or a zero quaternion.
+    """
     try:
-        raw = json.loads(Path(path).read_text())
+        raw = json.loads(Path(path).read_bytes())
     except OSError as err:
         raise DataError(f"cannot read odometry {path}: {err.strerror}") from err
-    except json.JSONDecodeError as err:
-        raise DataError(f"odometry {path} is not valid JSON: {err}") from err
+    except (ValueError, RecursionError) as err:  # JSONDecodeError, UnicodeDecodeError, depth
+        problem = " ".join(str(err).split())[:200] or type(err).__name__
+        raise DataError(f"odometry {path} is not valid JSON: {problem}") from err
     table = raw.get("odometry") if isinstance(raw, Mapping) else None
     if not isinstance(table, Mapping):
         raise DataError(f'odometry {path}: expected a top-level "odometry" mapping of frames')
@@ -42,23 +52,40 @@ def read_hst_odometry(path: Path) -> dict[int, np.ndarray]:
     translations: list[list[float]] = []
     quaternions: list[list[float]] = []
     for key, entry in table.items():
-        frames.append(_frame_index(key, path))
-        try:
-            pos, ori = entry["position"], entry["orientation"]
-            translations.append([float(pos["x"]), float(pos["y"]), float(pos.get("z", 0.0))])
-            quaternions.append([float(ori[k]) for k in ("x", "y", "z", "w")])
-        except (KeyError, TypeError, ValueError) as err:
+        frame = frame_index(key)
+        if frame is None:
+            raise DataError(f"{path}: frame key {key!r} is not of the form NNNNNN.pcd")
+        where = f"odometry {path}, frame {key}"
+        expected = "expected position {x, y, z} and orientation {x, y, z, w} of finite numbers"
+        pos = entry.get("position") if isinstance(entry, Mapping) else None
+        ori = entry.get("orientation") if isinstance(entry, Mapping) else None
+        if not isinstance(pos, Mapping) or not isinstance(ori, Mapping):
+            raise DataError(f"{where}: {expected}")
+        values: dict[str, float] = {}
+        for name, part, keys in (("position", pos, "xyz"), ("orientation", ori, "xyzw")):
+            for k in keys:
+                if name == "position" and k == "z" and k not in part:
+                    number: float | None = 0.0
+                else:
+                    number = json_number(part.get(k))
+                if number is None:
+                    raise DataError(f"{where}: {name}.{k} is {part.get(k)!r}; {expected}")
+                values[f"{name}.{k}"] = number
+        t = [values["position.x"], values["position.y"], values["position.z"]]
+        if max(abs(v) for v in t) > MAX_POSITION_M:
             raise DataError(
-                f"odometry {path}, frame {key}: expected position {{x, y, z}} and orientation "
-                f"{{x, y, z, w}} ({err!r})"
-            ) from err
+                f"{where}: position {t} is farther than {MAX_POSITION_M:g} m from the origin"
+            )
+        q = [values[f"orientation.{k}"] for k in "xyzw"]
+        scale = max(abs(v) for v in q)
+        if scale < 1e-9:
+            raise DataError(f"{where}: zero-norm orientation {q}; expected a unit quaternion")
+        frames.append(frame)
+        translations.append(t)
+        quaternions.append([v / scale for v in q])  # scaled first: no overflow in the norm
     if not frames:
         return {}
-    quat = np.asarray(quaternions)
-    bad = np.flatnonzero(np.linalg.norm(quat, axis=1) < 1e-9)
-    if len(bad):
-        raise DataError(f"odometry {path}, frame {frames[bad[0]]}: zero-norm orientation")
-    poses = pose_from_translation_quaternion(np.asarray(translations), quat)
+    poses = pose_from_translation_quaternion(np.asarray(translations), np.asarray(quaternions))
     return dict(zip(frames, poses, strict=True))
 
 
@@ -99,6 +126,12 @@ def read_rosbag_odometry(
         raise DataError(f"cannot read rosbag {path}: {err}") from err
     if not times:
         return {}
+    finite = np.isfinite(times) & np.isfinite(np.stack(poses)).all(axis=(1, 2))
+    if not finite.all():
+        raise DataError(
+            f"rosbag {path}, topic {topic!r}: {int((~finite).sum())} odometry messages hold NaN "
+            "or infinite values"
+        )
     order = np.argsort(times)
     t = np.asarray(times)[order]
     stack = np.stack(poses)[order]
@@ -136,11 +169,3 @@ def interpolate_poses(
     yaw_lo, yaw_hi = yaw_from_pose(poses[lo]), yaw_from_pose(poses[hi])
     yaw = yaw_lo + frac * angle_difference(yaw_hi, yaw_lo)
     return pose_from_xy_yaw(xyz[:, 0], xyz[:, 1], yaw, xyz[:, 2])
-
-
-def _frame_index(key: object, path: Path) -> int:
-    stem = str(key).rsplit(".", 1)[0]
-    try:
-        return int(stem)
-    except ValueError:
-        raise DataError(f"{path}: frame key {key!r} is not of the form NNNNNN.pcd") from None

@@ -10,10 +10,12 @@ target, the visibility mask and the height-filtered occupancy image on the BEV g
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from egonemo.config import ConfigError
 from egonemo.data.frequency import crop_to_bev, footprint_histogram, normalise_frequency
 from egonemo.data.grid import BEV_CELLS, in_crop
 from egonemo.data.ground import estimate_ground_z, occupancy_image
@@ -41,10 +43,21 @@ class RecordConfig:
     """Normalise the frequency histogram by the std of its non-empty cells (else of all)."""
 
     def __post_init__(self) -> None:
-        if self.scan_every < 1:
-            raise ValueError("scan_every must be >= 1")
-        if not 0 <= self.occupancy_min_height_m < self.occupancy_max_height_m:
-            raise ValueError("need 0 <= occupancy_min_height_m < occupancy_max_height_m")
+        for name in ("scan_every", "visibility_azimuth_bins"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ConfigError(f"RecordConfig.{name} is {value!r}; expected an integer >= 1")
+        heights = (self.occupancy_min_height_m, self.occupancy_max_height_m)
+        if not (all(math.isfinite(h) for h in heights) and 0 <= heights[0] < heights[1]):
+            raise ConfigError(
+                f"RecordConfig.occupancy_min_height_m, occupancy_max_height_m are {heights}; "
+                "need finite 0 <= occupancy_min_height_m < occupancy_max_height_m"
+            )
+        if not (math.isfinite(self.ground_search_m) and self.ground_search_m > 0):
+            raise ConfigError(
+                f"RecordConfig.ground_search_m is {self.ground_search_m!r}; expected a finite "
+                "number > 0"
+            )
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,7 +105,11 @@ class SequenceRecords:
 
 
 def build_scan_records(seq: Sequence, cfg: RecordConfig) -> SequenceRecords:
-    """Cut the scan records of a sequence; unreadable scans are skipped with a warning."""
+    """Cut the scan records of a sequence; unreadable scans are skipped with a warning.
+
+    Raises :class:`DataError` naming the sequence when none of its scans is readable, or when
+    its boxes would need an absurd frequency raster.
+    """
     boxes = seq.boxes()
     samples = seq.motion_samples()
     warnings = list(seq.warnings)  # after reading the labels, which may add some
@@ -103,11 +120,14 @@ def build_scan_records(seq: Sequence, cfg: RecordConfig) -> SequenceRecords:
         )
     scans: list[tuple[int, np.ndarray]] = []
     dropped = 0
-    for i in np.flatnonzero(seq.frame_ids % cfg.scan_every == 0).tolist():
+    wanted = np.flatnonzero(seq.frame_ids % cfg.scan_every == 0).tolist()
+    unreadable: list[str] = []
+    for i in wanted:
         try:
             scan = seq.read_scan(i)
         except DataError as err:
-            warnings.append(f"frame {int(seq.frame_ids[i])}: {err}; skipped")
+            warnings.append(f"{err}; skipped")
+            unreadable.append(str(err))
             continue
         if scan.num_dropped:
             warnings.append(
@@ -115,6 +135,11 @@ def build_scan_records(seq: Sequence, cfg: RecordConfig) -> SequenceRecords:
             )
         dropped += scan.num_dropped
         scans.append((i, scan.points))
+    if wanted and not scans:
+        raise DataError(
+            f"{seq.name}: none of its {len(wanted)} scans at multiples of frame "
+            f"{cfg.scan_every} is readable (first: {unreadable[0]})"
+        )
     if not scans:
         warnings.append(f"{seq.name}: no readable scan at a multiple of {cfg.scan_every}")
         return SequenceRecords([], len(samples), dropped, seq.num_single_frame_tracks, warnings)
@@ -124,7 +149,10 @@ def build_scan_records(seq: Sequence, cfg: RecordConfig) -> SequenceRecords:
     except ValueError as err:
         ground = float(np.percentile(np.concatenate([p[:, 2] for _, p in scans]), 1))
         warnings.append(f"{seq.name}: {err}; using the 1st percentile of heights, {ground:.2f} m")
-    hist = footprint_histogram(boxes)
+    try:
+        hist = footprint_histogram(boxes)
+    except DataError as err:
+        raise DataError(f"{seq.name}: {err}") from err
     scores = hist._replace(values=normalise_frequency(hist.values, cfg.frequency_std_over_occupied))
     sample_xy_world = np.column_stack([samples["x"], samples["y"]])
     records = []

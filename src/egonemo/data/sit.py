@@ -12,11 +12,13 @@ The frame interval is not settled: a public converter hard-codes 0.2 s (5 Hz) wh
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
 import numpy as np
 
+from egonemo.data.frequency import MAX_BOX_EXTENT_M, MAX_BOX_RANGE_M, implausible_boxes
 from egonemo.data.motion import MotionConfig
 from egonemo.data.pcd import read_pcd
 from egonemo.data.sequence import Boxes, Scan, Sequence
@@ -79,6 +81,8 @@ def read_ego_pose(path: Path) -> np.ndarray:
     if len(values) != 16:
         raise DataError(f"ego pose {path}: expected 16 numbers (row-major 4x4), got {len(values)}")
     pose = np.asarray(values).reshape(4, 4)
+    if not np.isfinite(pose).all():
+        raise DataError(f"ego pose {path}: holds NaN or infinite values; expected 16 numbers")
     if not np.allclose(pose[3], [0, 0, 0, 1], atol=1e-6):
         raise DataError(f"ego pose {path}: last row is {pose[3].tolist()}, expected [0, 0, 0, 1]")
     return pose
@@ -127,7 +131,10 @@ class SitSequence(Sequence):
         self._boxes: Boxes | None = None
 
     def read_scan(self, i: int) -> Scan:
-        cloud = read_pcd(self._cloud_files[i])
+        try:
+            cloud = read_pcd(self._cloud_files[i])
+        except DataError as err:
+            raise DataError(f"frame {int(self.frame_ids[i])}: {err}") from err
         return Scan(cloud.points, cloud.num_dropped)
 
     def boxes(self) -> Boxes:
@@ -138,7 +145,11 @@ class SitSequence(Sequence):
     def _load_boxes(self) -> Boxes:
         rows: list[list[float]] = []
         for frame, path in self._label_files.items():
-            for n, line in enumerate(path.read_text().splitlines(), start=1):
+            try:
+                lines = path.read_text().splitlines()
+            except (OSError, ValueError) as err:  # ValueError: not UTF-8
+                raise DataError(f"labels {path}: cannot read the file ({err})") from err
+            for n, line in enumerate(lines, start=1):
                 tokens = line.split()
                 if not tokens or not is_pedestrian_class(tokens[0]):
                     continue
@@ -150,10 +161,22 @@ class SitSequence(Sequence):
                         f"labels {path} line {n}: expected 'Class Class:<id> h l w x y z yaw' "
                         f"({err})"
                     ) from err
+                values = {"h": h, "l": length, "w": w, "x": x, "y": y, "z": z, "yaw": yaw}
+                bad = [k for k, v in values.items() if not math.isfinite(v)]
+                bad += [k for k in ("h", "l", "w") if values[k] < 0 and k not in bad]
+                if bad or not 0 <= track < 2**62:
+                    what = f"field {bad[0]} is {values[bad[0]]}" if bad else f"track id {track}"
+                    raise DataError(
+                        f"labels {path} line {n}: {what}; expected finite numbers, sizes >= 0 "
+                        "and a track id 0 <= id < 2**62"
+                    )
                 rows.append([frame, track, x, y, z - h / 2, length, w, yaw])
         if not rows:
             return Boxes.empty()
         table = np.asarray(rows)
+        table = self._drop_implausible(table)
+        if len(table) == 0:
+            return Boxes.empty()
         frames = table[:, 0].astype(np.int64)
         bottom = np.full(len(table), np.nan)
         for frame in np.unique(frames):
@@ -171,6 +194,27 @@ class SitSequence(Sequence):
             width_m=table[:, 6],
             bottom_z_base=bottom,  # NaN where the frame has no pose
         )
+
+    def _drop_implausible(self, table: np.ndarray) -> np.ndarray:
+        """Rows ``(B, 8)`` without boxes far from their frame's sensor or too large (a warning
+        says how many). A frame without a pose is measured from the nearest frame's pose (from
+        the global origin when no frame has one)."""
+        frames = table[:, 0].astype(np.int64)
+        known = np.array(sorted(self._poses), dtype=np.int64)
+        base_xy = table[:, 2:4].copy()
+        for frame in np.unique(frames) if len(known) else []:
+            nearest = int(known[np.argmin(np.abs(known - frame))])
+            sel = frames == frame
+            base_xy[sel] = transform_points(invert(self._poses[nearest]), table[sel, 2:5])[:, :2]
+        far = implausible_boxes(base_xy, table[:, 5], table[:, 6])
+        if far.any():
+            first = int(np.flatnonzero(far)[0])
+            self.warnings.append(
+                f"labels of {self.scene_dir}: left out {int(far.sum())} pedestrian boxes farther "
+                f"than {MAX_BOX_RANGE_M:g} m from the sensor or larger than {MAX_BOX_EXTENT_M:g} m"
+                f" (first: frame {int(frames[first])}, track {int(table[first, 1])})"
+            )
+        return np.asarray(table[~far])
 
     def source_files(self) -> list[Path]:
         return [*self._cloud_files, *self._pose_files.values(), *self._label_files.values()]

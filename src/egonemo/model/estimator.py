@@ -35,7 +35,7 @@ from egonemo.config import (
 )
 from egonemo.errors import EgonemoError
 from egonemo.field import mixture_log_prob
-from egonemo.mixture import SWGMM
+from egonemo.mixture import SWGMM, check_query_shapes
 from egonemo.model.bev import BEVGrid, bilinear_sample
 from egonemo.model.heads import mixture_raw
 from egonemo.model.network import EgoNeMo
@@ -284,7 +284,9 @@ class LidarMoDField:
         heading: npt.ArrayLike,
         heading_std_rad: float | None = None,
     ) -> np.ndarray:
-        """Log density ``(M,)`` (float64) of velocities (m/s, rad) observed at ``xy (M, 2)``."""
+        """Log density ``(M,)`` (float64) of velocities (m/s, rad) ``(M,)`` observed at
+        ``xy (M, 2)``; other shapes raise ValueError."""
+        check_query_shapes(xy, speed, heading)
         return mixture_log_prob(self.query(xy), speed, heading, heading_std_rad)
 
     def frequency_map(self) -> Tensor:

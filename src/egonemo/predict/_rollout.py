@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+import numbers
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -10,6 +12,17 @@ import torch
 from torch import Tensor
 
 from egonemo.field import MoDField
+
+
+def step_count(name: str, value: object) -> int:
+    """``value`` as an int ≥ 1: an int or an integral float (``12.0``); ValueError otherwise."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
+    as_float = float(value)
+    if not (math.isfinite(as_float) and as_float.is_integer() and as_float >= 1):
+        raise ValueError(f"{name} must be a whole number >= 1, got {value!r}")
+    return int(as_float)
+
 
 Fallback = Literal["constant_velocity", "stop", "end"]
 """What a rollout does where the map gives no usable mode: keep its velocity, stand still, or

@@ -46,6 +46,7 @@ from egonemo.predict._rollout import (
     as_observed,
     check_common,
     field_support,
+    step_count,
     to_output,
 )
 from egonemo.predict.observed import Kernel, observed_velocity
@@ -92,6 +93,7 @@ def constant_velocity_rollouts(
 ) -> Rollouts:
     """The constant-velocity model's full record; ``field`` is ignored (may be None)."""
     cfg = config or CVMConfig()
+    horizon, k = step_count("horizon", horizon), step_count("k", k)
     check_common(dt_s, horizon, k, "constant_velocity")
     obs = as_observed(observed_xy)
     v = observed_velocity(
@@ -122,6 +124,7 @@ def cliff_lhmp_rollouts(
 ) -> Rollouts:
     """CLiFF-LHMP's full record: ``k`` sampled rollouts per pedestrian (module docstring)."""
     cfg = config or CliffLHMPConfig()
+    horizon, k = step_count("horizon", horizon), step_count("k", k)
     check_common(dt_s, horizon, k, cfg.fallback)
     obs = as_observed(observed_xy)
     gen = generator or torch.Generator(device=obs.device).manual_seed(cfg.seed)

@@ -16,7 +16,7 @@ import torch
 from torch import Tensor
 
 from egonemo.field import mixture_log_prob
-from egonemo.mixture import SWGMM
+from egonemo.mixture import SWGMM, check_query_shapes
 
 
 def _as_xy(xy: npt.ArrayLike | Tensor, like: Tensor) -> Tensor:
@@ -94,6 +94,7 @@ class GridField:
         heading_std_rad: float | None = None,
     ) -> np.ndarray:
         """Log density ``(M,)`` of velocities (m/s, rad) at positions ``(M, 2)``."""
+        check_query_shapes(xy, speed, heading)
         return mixture_log_prob(self.query(xy), speed, heading, heading_std_rad)
 
     def contains(self, xy: npt.ArrayLike | Tensor) -> np.ndarray:

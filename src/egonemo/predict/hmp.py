@@ -95,6 +95,7 @@ from egonemo.predict._rollout import (
     as_observed,
     check_common,
     field_support,
+    step_count,
     to_output,
 )
 from egonemo.predict.observed import VelocityAverage
@@ -180,6 +181,7 @@ def rollout_hmp(
     the same returning positions only.
     """
     cfg = config or HMPConfig()
+    horizon, k = step_count("horizon", horizon), step_count("k", k)
     check_common(dt_s, horizon, k, cfg.fallback)
     if cfg.backend not in ("auto", "torch", "numba"):
         raise ValueError(f"backend must be auto, torch or numba, got {cfg.backend!r}")

@@ -16,6 +16,7 @@ windows have a future shorter than ``future_steps``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -108,6 +109,15 @@ def make_windows(
     pos = np.stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float)], -1)
     if not (t.shape == ids.shape == pos.shape[:1]) or t.ndim != 1:
         raise ValueError("t_s, track_id, x and y must be 1-D arrays of the same length")
+    finite = np.isfinite(t) & np.isfinite(pos).all(axis=1)
+    if not finite.all():
+        row = int(np.flatnonzero(~finite)[0])
+        raise ValueError(
+            f"track rows must have finite t_s, x and y; row {row} (track {ids[row]}) has "
+            f"t_s={t[row]}, x={pos[row, 0]}, y={pos[row, 1]} ({int((~finite).sum())} such rows)"
+        )
+    if not (math.isfinite(cfg.fps) and cfg.fps > 0 and cfg.max_gap_s > 0):
+        raise ValueError(f"need a finite fps > 0 and max_gap_s > 0, got {cfg.fps}, {cfg.max_gap_s}")
     if cfg.max_observed_steps < cfg.min_observed_steps or cfg.min_observed_steps < 1:
         raise ValueError("need 1 <= min_observed_steps <= max_observed_steps")
     origin = float(t.min()) if t_origin_s is None and t.size else float(t_origin_s or 0.0)

@@ -44,7 +44,7 @@ def test_quick_demo_beats_the_reference_on_unknown_locations(
 
     for method in methods:
         assert all(math.isfinite(number(c)) for c in rows[method][:4])
-        assert rows[method][4].endswith("°") and rows[method][5].endswith("%")
+        assert re.fullmatch(r"\d+° / (\d+°|–)", rows[method][4]) and rows[method][5].endswith("%")
     assert rows[CEILING][0] == "–" and math.isfinite(number(rows[CEILING][2]))
     assert number(rows[CEILING][2]) < number(rows[FLOOR][2])  # moving NLL: ceiling below floor
     # On moving samples (standing people do not decide it), Ours beats one mixture for all

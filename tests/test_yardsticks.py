@@ -14,6 +14,7 @@ from egonemo.mixture import SWGMM
 from egonemo.yardsticks import (
     BaseFrameView,
     SpeedFloor,
+    aligned_flow,
     fit_cell_map,
     gap_closed,
     heading_spread_deg,
@@ -115,3 +116,16 @@ def test_heading_spread_is_the_weight_averaged_std() -> None:
 def test_gap_closed(value: float, expected: float) -> None:
     assert gap_closed(value, floor=2.0, ceiling=0.0) == pytest.approx(expected)
     assert math.isnan(gap_closed(1.0, floor=1.0, ceiling=1.0))
+
+
+def test_aligned_flow_by_cell_count_and_resultant() -> None:
+    # Cell (0, 0): five samples heading 0 -> R = 1. Cell (1, 0): three at 0 and two at pi ->
+    # R = |3 - 2| / 5 = 0.2. Cell (2, 0): four samples at 0, one short of the minimum.
+    xy = np.array([[0.5, 0.5]] * 5 + [[1.5, 0.5]] * 5 + [[2.5, 0.5]] * 4)
+    heading = np.array([0.0] * 5 + [0.0, 0.0, 0.0, math.pi, math.pi] + [0.0] * 4)
+    assert aligned_flow(xy, heading).tolist() == [True] * 5 + [False] * 9
+    # Headings 0 and 0.9 rad: R = cos(0.45) = 0.90 >= 0.8; 0 and 1.4 rad: R = cos(0.7) = 0.76.
+    pair = np.array([[0.5, 0.5]] * 6)
+    assert aligned_flow(pair, np.array([0.0, 0.9] * 3)).all()
+    assert not aligned_flow(pair, np.array([0.0, 1.4] * 3)).any()
+    assert aligned_flow(np.zeros((0, 2)), np.zeros(0)).shape == (0,)

@@ -187,7 +187,9 @@ def write_report(
         "moving samples (1 m cells); the reference one mixture fitted to all training motion. "
         '"Gap closed" is the share of the floor→ceiling gap of the moving NLL a method closes; '
         '"heading std" the weight-averaged heading standard deviation of its mixtures at the '
-        "moving samples (a uniform heading has 104°). `test_unknown_families` are locations of "
+        "moving samples (a uniform heading has 104°), then its median where the true flow is "
+        "aligned (1 m cells with at least 5 moving samples whose headings have a mean resultant "
+        "length of at least 0.8; the median over scans). `test_unknown_families` are locations of "
         "families never used in training, `test_unknown_locations` new places of trained "
         "families; `test_unknown` is both."
     )

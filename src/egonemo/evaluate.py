@@ -37,6 +37,7 @@ from egonemo.yardsticks import (
     BaseFrameView,
     CellMap,
     SpeedFloor,
+    aligned_flow,
     fit_cell_map,
     gap_closed,
     heading_spread_deg,
@@ -57,6 +58,10 @@ class ScanScore(NamedTuple):
     num_moving: int = 0
     heading_std_moving_deg: float = math.nan
     """Weight-averaged heading std of the field's mixtures at the moving samples."""
+    heading_std_aligned_deg: float = math.nan
+    """Median of that std over the moving samples where the true flow is aligned
+    (:func:`~egonemo.yardsticks.aligned_flow`; NaN where the scan has none)."""
+    num_aligned: int = 0
 
 
 class SplitScore(NamedTuple):
@@ -82,6 +87,10 @@ class SplitScore(NamedTuple):
     gap_closed: float = math.nan
     """Share of the floor→ceiling gap of the moving NLL that the method closes."""
     num_moving: int = 0
+    heading_std_aligned_deg: float = math.nan
+    """Median over scans of each scan's median heading std at moving samples where the true
+    flow is aligned (issue 11's goal: ≤ 45°)."""
+    num_aligned: int = 0
 
 
 FLOOR = "floor: speed prior × uniform heading"
@@ -125,11 +134,16 @@ def score_scans(
         moving = np.flatnonzero(rec.sample_speed_mps >= moving_min_speed_mps)
         central = moving[in_central_region(rec.sample_xy[moving])]
         fast: PaperNLL | None = None
-        spread = math.nan
+        spread = aligned_spread = math.nan
+        aligned = np.zeros(0, dtype=bool)
         if len(central):
             mover = moving_field_of(rec) if moving_field_of is not None else field
             fast = nll(mover, central)
-            spread = float(np.mean(heading_spread_deg(mover.query(rec.sample_xy[central]))))
+            spreads = heading_spread_deg(mover.query(rec.sample_xy[central]))
+            spread = float(np.mean(spreads))
+            aligned = aligned_flow(rec.sample_xy[central], rec.sample_heading_rad[central])
+            if aligned.any():
+                aligned_spread = float(np.median(spreads[aligned]))
         if everything is None and fast is None:
             continue
         scores.append(
@@ -143,6 +157,8 @@ def score_scans(
                 fast.nll_fixed_heading.value if fast else math.nan,
                 fast.nll.num_samples if fast else 0,
                 spread,
+                aligned_spread,
+                int(aligned.sum()),
             )
         )
     return scores
@@ -170,6 +186,10 @@ def summarize(method: str, split: str, scores: list[ScanScore]) -> SplitScore:
         a = column(name)
         return float(a.std()) if len(a) else math.nan
 
+    def median(name: str) -> float:
+        a = column(name)
+        return float(np.median(a)) if len(a) else math.nan
+
     return SplitScore(
         method,
         split,
@@ -184,6 +204,8 @@ def summarize(method: str, split: str, scores: list[ScanScore]) -> SplitScore:
         nll_moving_fixed_heading=mean("nll_moving_fixed_heading"),
         heading_std_moving_deg=mean("heading_std_moving_deg"),
         num_moving=int(sum(s.num_moving for s in scores)),
+        heading_std_aligned_deg=median("heading_std_aligned_deg"),
+        num_aligned=int(sum(s.num_aligned for s in scores)),
     )
 
 
@@ -206,6 +228,10 @@ def _fmt(value: float, spread: float | None = None, digits: int = 2) -> str:
     return text if spread is None or not math.isfinite(spread) else f"{text} ({spread:.{digits}f})"
 
 
+def _degrees(value: float) -> str:
+    return "–" if not math.isfinite(value) else f"{value:.0f}°"
+
+
 TABLE_HEADER = (
     "split",
     "method",
@@ -213,7 +239,7 @@ TABLE_HEADER = (
     "20° var",
     "moving NLL",
     "moving 20° var",
-    "heading std (moving)",
+    "heading std (moving / aligned)",
     "gap closed",
     "scans",
 )
@@ -228,7 +254,7 @@ def table_cells(r: SplitScore) -> list[str]:
         _fmt(r.nll_fixed_heading, r.nll_fixed_heading_std),
         _fmt(r.nll_moving, r.nll_moving_std),
         _fmt(r.nll_moving_fixed_heading),
-        "–" if not math.isfinite(r.heading_std_moving_deg) else f"{r.heading_std_moving_deg:.0f}°",
+        _degrees(r.heading_std_moving_deg) + " / " + _degrees(r.heading_std_aligned_deg),
         "–" if not math.isfinite(r.gap_closed) else f"{r.gap_closed:.0%}",
         str(r.num_scans),
     ]

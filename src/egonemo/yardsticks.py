@@ -343,6 +343,36 @@ def heading_spread_deg(mixture: SWGMM) -> np.ndarray:
         return np.asarray(np.degrees(spread.double().cpu().numpy()), dtype=float)
 
 
+#: Where "the true flow is aligned" (issue 11's heading-std goal): a 1 m cell of the base frame
+#: with at least :data:`ALIGNED_MIN_SAMPLES` moving samples whose headings have a mean resultant
+#: length of at least :data:`ALIGNED_MIN_RESULTANT` (a circular std of about 38°).
+ALIGNED_CELL_M = 1.0
+ALIGNED_MIN_SAMPLES = 5
+ALIGNED_MIN_RESULTANT = 0.8
+
+
+def aligned_flow(
+    xy: npt.ArrayLike,
+    heading_rad: npt.ArrayLike,
+    cell_m: float = ALIGNED_CELL_M,
+    min_samples: int = ALIGNED_MIN_SAMPLES,
+    min_resultant: float = ALIGNED_MIN_RESULTANT,
+) -> np.ndarray:
+    """``(M,)`` bool: the samples (positions ``(M, 2)``, headings ``(M,)``) whose cell's flow
+    is aligned: one dominant direction, its mean resultant length ≥ ``min_resultant``."""
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    heading = np.asarray(heading_rad, dtype=float).reshape(-1)
+    if len(xy) == 0:
+        return np.zeros(0, dtype=bool)
+    _, cell = np.unique(np.floor(xy / cell_m).astype(np.int64), axis=0, return_inverse=True)
+    cell = cell.reshape(-1)
+    count = np.bincount(cell)
+    c = np.bincount(cell, np.cos(heading)) / count
+    s = np.bincount(cell, np.sin(heading)) / count
+    aligned = (count >= min_samples) & (np.hypot(c, s) >= min_resultant)
+    return np.asarray(aligned[cell])
+
+
 def gap_closed(value: float, floor: float, ceiling: float) -> float:
     """Share of the floor→ceiling gap closed by an NLL ``value`` (1: at the ceiling)."""
     gap = floor - ceiling

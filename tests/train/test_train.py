@@ -347,3 +347,21 @@ def test_ema_of_weights_is_what_the_checkpoints_hold(dataset: Path, tmp_path: Pa
         return sum(float((state[k] - init[k]).abs().sum()) for k in weights)
 
     assert 0 < moved(frozen) < 0.5 * moved(plain)
+
+
+def test_heading_std_where_the_flow_is_aligned() -> None:
+    """Five moving samples of one heading in a 1 m cell are aligned flow; the field's std there
+    is its heading std (a uniform one here, 360°/√12)."""
+    from egonemo.evaluate import score_scans, summarize
+    from egonemo.yardsticks import SpeedFloor
+
+    aligned = _record([[0.1 + 0.1 * i, 0.5] for i in range(5)], [1.0] * 5)
+    [score] = score_scans(lambda r: SpeedFloor(1.0, 0.2), [aligned])
+    assert score.num_aligned == 5
+    assert score.heading_std_aligned_deg == pytest.approx(360 / math.sqrt(12))
+    too_few = _record([[0.1 + 0.1 * i, 0.5] for i in range(4)], [1.0] * 4)
+    [sparse] = score_scans(lambda r: SpeedFloor(1.0, 0.2), [too_few])
+    assert sparse.num_aligned == 0 and math.isnan(sparse.heading_std_aligned_deg)
+    total = summarize("floor", "x", [score, sparse])
+    assert total.num_aligned == 5
+    assert total.heading_std_aligned_deg == pytest.approx(360 / math.sqrt(12))

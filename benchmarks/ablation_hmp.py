@@ -1,0 +1,153 @@
+"""Which EgoNeMo-HMP settings predict best, on held-out locations (issue 14, point 2).
+
+Every variant is EgoNeMo-HMP on the same maps (one trained checkpoint's estimate of each scan,
+computed once and shared) and the same windows, with one group of :class:`HMPConfig` settings
+changed from the paper's reading; constant velocity is the yardstick. For each part of the
+unknown split (new places of trained families, places of held-out families) it prints minADE
+and minFDE (k = 3) at each horizon and the ratio of minADE to constant velocity's, and writes
+them as CSV::
+
+    NUMBA_NUM_THREADS=1 python benchmarks/ablation_hmp.py --data demo_out/data \\
+        --checkpoint demo_out/runs/ours/checkpoints/best.ckpt --out benchmarks/ablation-hmp
+
+``--variants`` picks some (default: all of :data:`VARIANTS`); a variant whose settings this
+build does not have is skipped with a message, so the script runs on older checkouts too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import functools
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from egonemo.commands.predict import SPLIT_NAMES
+from egonemo.errors import EgonemoError
+from egonemo.model.estimator import MoDEstimator
+from egonemo.predict.evaluate import EvaluationResult, MethodConfig, evaluate
+from egonemo.predict.hmp import HMPConfig
+from egonemo.predict.on_dataset import inside_map, open_split, pool_windows
+from egonemo.predict.tracks import WindowConfig, Windows
+
+#: Variant name → HMPConfig settings changed from the defaults (the paper's reading).
+VARIANTS: dict[str, dict[str, Any]] = {
+    "paper (defaults)": {},
+    "speed: mean-vector length": {"observed_speed": "mean_vector"},
+    "speed: observed kept": {"speed_source": "observed"},
+    "kernel σ_t 0.5 s": {"sigma_t_s": 0.5},
+    "kernel σ_t 3 s": {"sigma_t_s": 3.0},
+    "σ_θ 0.4 rad per step": {"heading_std_rate_rad_per_s": 0.4 * 3.0},
+    "σ_θ 0.1 rad/s": {"heading_std_rate_rad_per_s": 0.1},
+    "mode velocity: map": {"mode_velocity": "map"},
+    "anchor: previous": {"anchor": "previous"},
+    "anchor: appendix": {"anchor": "appendix"},
+    "β 1": {"beta": 1.0},
+    "β 20": {"beta": 20.0},
+    "outside crop: query": {"outside_crop": "query"},
+    "start: stop-aware": {"start": "stop_aware"},
+    "mean-vector + map mode": {"observed_speed": "mean_vector", "mode_velocity": "map"},
+    "mean-vector + map mode + stop-aware": {
+        "observed_speed": "mean_vector",
+        "mode_velocity": "map",
+        "start": "stop_aware",
+    },
+}
+
+PARTS = {
+    "new places of trained families": "unknown-locations",
+    "places of held-out families": "unknown-families",
+}
+
+
+def hmp_config(settings: dict[str, Any]) -> HMPConfig | None:
+    """The defaults with ``settings`` changed; None when this build lacks one of them."""
+    names = {f.name for f in dataclasses.fields(HMPConfig)}
+    if not set(settings) <= names:
+        return None
+    return dataclasses.replace(HMPConfig(), **settings)
+
+
+def row(part: str, name: str, res: EvaluationResult, cvm: EvaluationResult) -> dict[str, Any]:
+    s, c = res.summary, cvm.summary
+    out: dict[str, Any] = {"part": part, "variant": name, "windows": res.counts.windows}
+    for i, h in enumerate(s.horizons):
+        out[f"minADE@{h}"] = float(s.ade_min[i])
+        out[f"minFDE@{h}"] = float(s.fde_min[i])
+        out[f"ADE/CV@{h}"] = float(s.ade_min[i] / c.ade_min[i])
+    return out
+
+
+def markdown(rows: list[dict[str, Any]], horizons: list[int]) -> str:
+    head = ["part", "variant", *(f"minADE / minFDE, T = {h}" for h in horizons)]
+    head += [f"ADE ÷ CV, T = {h}" for h in horizons]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        cells = [r["part"], r["variant"]]
+        cells += [f"{r[f'minADE@{h}']:.3f} / {r[f'minFDE@{h}']:.3f}" for h in horizons]
+        cells += [f"{r[f'ADE/CV@{h}']:.3f}" for h in horizons]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", type=Path, required=True, help="a synthetic world (raw)")
+    parser.add_argument("--checkpoint", type=Path, required=True)
+    parser.add_argument("--out", type=Path, required=True, help="folder for the CSV and table")
+    parser.add_argument("--horizons", type=int, nargs="+", default=[12, 24, 48])
+    parser.add_argument("--variants", nargs="+", help="names of VARIANTS (default: all)")
+    parser.add_argument("--device", default="cpu")
+    args = parser.parse_args(argv)
+
+    names = args.variants or list(VARIANTS)
+    unknown = [n for n in names if n not in VARIANTS]
+    if unknown:
+        parser.error(f"unknown variants {unknown}; known: {list(VARIANTS)}")
+    estimator = MoDEstimator.from_checkpoint(args.checkpoint, device=args.device)
+    windows_cfg = WindowConfig(future_steps=max(args.horizons))
+    dt_s = 1.0 / windows_cfg.fps
+    rows: list[dict[str, Any]] = []
+    for part, split in PARTS.items():
+        try:
+            sequences = open_split(args.data, SPLIT_NAMES[split])
+        except EgonemoError as err:
+            print(f"skipping {part}: {err}", file=sys.stderr)
+            continue
+        start = time.perf_counter()
+        pooled = pool_windows(sequences, estimator.estimate, windows_cfg)
+        keep = inside_map(pooled)
+        windows = Windows(*(np.asarray(a)[keep] for a in pooled.windows))
+        map_for = functools.lru_cache(maxsize=None)(pooled.map_for)  # one estimate per scan
+        cvm = evaluate(windows, map_for, "cvm", args.horizons, dt_s)
+        rows.append(row(part, "constant velocity", cvm, cvm))
+        for name in names:
+            hmp = hmp_config(VARIANTS[name])
+            if hmp is None:
+                print(f"skipping {name!r}: this build has no {VARIANTS[name]}", file=sys.stderr)
+                continue
+            res = evaluate(windows, map_for, "hmp", args.horizons, dt_s, MethodConfig(hmp=hmp))
+            rows.append(row(part, name, res, cvm))
+            print(markdown(rows[-1:], args.horizons).splitlines()[-1], flush=True)
+        print(f"{part}: {len(windows.t_now_s)} windows, {time.perf_counter() - start:.0f} s")
+    if not rows:
+        print("no part of the unknown split to predict on", file=sys.stderr)
+        return 1
+    args.out.mkdir(parents=True, exist_ok=True)
+    with open(args.out / "ablation-hmp.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    table = markdown(rows, args.horizons)
+    (args.out / "ablation-hmp.md").write_text(table + "\n")
+    print(table)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -37,12 +37,13 @@ def test_cliff_lhmp_same_seed_same_output_different_seed_different():
     assert not np.allclose(a, c)
 
 
-def test_cliff_lhmp_first_step_by_hand_on_a_sharp_flow():
+@pytest.mark.parametrize("backend", ["torch", "numba"])
+def test_cliff_lhmp_first_step_by_hand_on_a_sharp_flow(backend):
     # A (nearly) deterministic map: the sampled heading is φ; the blend is worked out by hand.
     phi, beta = 0.8, 1.0
     field = uniform_field(diag_mixture([1.0], [1.5], [phi], 0.2, 1e-9))
     obs = straight_walker(1.0, 0.0)[None]
-    pred = cliff_lhmp(field, obs, DT, 2, 1, CliffLHMPConfig(beta=beta))
+    pred = cliff_lhmp(field, obs, DT, 2, 1, CliffLHMPConfig(beta=beta, backend=backend))
     lam = math.exp(-beta * phi**2)
     theta = math.atan2(lam * math.sin(phi), lam * math.cos(phi) + (1 - lam))
     x1 = obs[0, -1] + DT * 1.0 * np.array([math.cos(theta), math.sin(theta)])  # observed speed
@@ -55,14 +56,22 @@ def test_cliff_lhmp_first_step_by_hand_on_a_sharp_flow():
     assert pred[0, 0, 1] == pytest.approx(x1 + DT * np.array([math.cos(theta2), math.sin(theta2)]))
 
 
-def test_cliff_lhmp_follows_the_reference_steps_with_the_library_sampler():
-    """Step by step: query, SWGMM.sample (same generator stream), blend, move."""
+@pytest.mark.parametrize("backend", ["torch", "numba"])
+def test_cliff_lhmp_follows_the_reference_steps_with_draws_made_up_front(backend):
+    """Step by step in numpy: query, inverse-CDF component, SWGMM.sample's heading, blend, move.
+
+    The generator's stream is, in order, all (H, B) uniforms then all (H, 2, B) normals.
+    """
     field = _two_way_field()
     obs = np.stack([straight_walker(1.0, 0.0), straight_walker(0.7, 2.0, start=(2, 2))])
     k, horizon, beta = 4, 6, 1.0
-    pred = cliff_lhmp(field, obs, DT, horizon, k, generator=torch.Generator().manual_seed(9))
+    cfg = CliffLHMPConfig(backend=backend)
+    pred = cliff_lhmp(field, obs, DT, horizon, k, cfg, torch.Generator().manual_seed(9))
 
     gen = torch.Generator().manual_seed(9)
+    num_roll = 2 * k
+    uniform = torch.rand((horizon, num_roll), generator=gen, dtype=torch.float64).numpy()
+    normal = torch.randn((horizon, 2, num_roll), generator=gen, dtype=torch.float64).numpy()
     w = torch.exp(-0.5 * (torch.arange(5, -1, -1, dtype=torch.float64) / 1.5) ** 2)
     steps = np.diff(obs, axis=1)  # (P, 6, 2)
     speed = (w.numpy() * np.linalg.norm(steps, axis=-1)).sum(1) / w.sum().item()
@@ -70,8 +79,14 @@ def test_cliff_lhmp_follows_the_reference_steps_with_the_library_sampler():
     pos = np.repeat(obs[:, -1], k, 0)
     speed, heading = np.repeat(speed / DT, k), np.repeat(np.mod(heading, 2 * np.pi), k)
     for t in range(horizon):
-        _, sampled = field.query(torch.as_tensor(pos)).sample(1, generator=gen)
-        sampled = sampled[0].numpy()
+        mix = field.query(torch.as_tensor(pos)).to_numpy()
+        comp = np.minimum((np.cumsum(mix.weights, -1) <= uniform[t, :, None]).sum(-1), 1)
+        rows = np.arange(num_roll)
+        sd_a = np.sqrt(mix.cov[rows, comp, 1, 1])
+        rho = mix.cov[rows, comp, 0, 1] / np.sqrt(mix.cov[rows, comp, 0, 0]) / sd_a
+        sampled = mix.mean_heading_rad[rows, comp] + sd_a * (
+            rho * normal[t, 0] + np.sqrt(1 - rho**2) * normal[t, 1]
+        )
         lam = np.exp(-beta * ((sampled - heading + np.pi) % (2 * np.pi) - np.pi) ** 2)
         heading = np.arctan2(
             lam * np.sin(sampled) + (1 - lam) * np.sin(heading),
@@ -81,10 +96,11 @@ def test_cliff_lhmp_follows_the_reference_steps_with_the_library_sampler():
         np.testing.assert_allclose(pred[:, :, t].reshape(-1, 2), pos, atol=1e-9)
 
 
-def test_cliff_lhmp_keeps_the_observed_speed_and_samples_components_by_weight():
+@pytest.mark.parametrize("backend", ["torch", "numba"])
+def test_cliff_lhmp_keeps_the_observed_speed_and_samples_components_by_weight(backend):
     field = uniform_field(diag_mixture([0.7, 0.3], [2.0, 2.0], [0.0, math.pi / 2], 0.2, 1e-6))
     obs = straight_walker(1.0, math.pi / 4)[None]
-    pred = cliff_lhmp(field, obs, DT, 3, 4000, CliffLHMPConfig(beta=0.0, seed=1))
+    pred = cliff_lhmp(field, obs, DT, 3, 4000, CliffLHMPConfig(beta=0.0, seed=1, backend=backend))
     step = np.diff(np.concatenate([np.repeat(obs[:, None, -1:], 4000, 1), pred], 2), axis=2)
     np.testing.assert_allclose(np.linalg.norm(step, axis=-1), 1.0 * DT, atol=1e-9)
     # β = 0: λ = 1, the heading is the sample, so the first step shows the component drawn.
@@ -92,10 +108,11 @@ def test_cliff_lhmp_keeps_the_observed_speed_and_samples_components_by_weight():
     assert first_east == pytest.approx(0.7, abs=0.03)
 
 
-def test_cliff_lhmp_without_support_constant_velocity_or_end():
+@pytest.mark.parametrize("backend", ["torch", "numba"])
+def test_cliff_lhmp_without_support_constant_velocity_or_end(backend):
     field = GridField.uniform(diag_mixture([1.0], [1.0], [2.0]), 1.0, centre_xy=(500.0, 500.0))
     obs = straight_walker(1.0, 0.7)[None]
-    cv = cliff_lhmp(field, obs, DT, 6, 3)
+    cv = cliff_lhmp(field, obs, DT, 6, 3, CliffLHMPConfig(backend=backend))
     np.testing.assert_allclose(cv, constant_velocity(None, obs, DT, 6, 3), atol=1e-12)
-    ended = cliff_lhmp(field, obs, DT, 6, 3, CliffLHMPConfig(fallback="end"))
+    ended = cliff_lhmp(field, obs, DT, 6, 3, CliffLHMPConfig(fallback="end", backend=backend))
     assert np.isnan(ended).all()

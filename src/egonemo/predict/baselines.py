@@ -23,15 +23,30 @@ the one with the largest observation ratio, a choice that belongs to the CLiFF f
 where the field has no support the default is to continue at constant velocity so every
 method is scored on the same steps (``fallback="end"`` stops as the reference does);
 observed headings come from position differences, weighted by step length (see
-:mod:`egonemo.predict.observed`). Sampling draws the component and two normals exactly as
-:meth:`SWGMM.sample` does, so the random stream is the library's.
+:mod:`egonemo.predict.observed`).
+
+**Random draws.** All of them are made before the rollout, from the generator: per step and
+rollout one uniform u picks the component by inverse CDF (the first whose cumulative weight
+exceeds u·Σw: a draw by weight, as ``SWGMM.sample``'s multinomial, but one number that does not
+depend on the map) and two standard normals give the heading, transformed as
+:meth:`SWGMM.sample` does. The draws are made on the generator's device (by default a CPU
+generator seeded with ``CliffLHMPConfig.seed``) and then moved, so a seed gives the same
+rollouts on every device and with both backends, up to floating-point rounding.
+
+**Devices and backends** (``CliffLHMPConfig.backend``). Every tensor of a rollout lives on the
+device of ``observed_xy``: the map's answers are moved there, so a map on the GPU (EgoNeMo's
+estimate under ``--device auto``) with tracks on the CPU is queried on the GPU and rolled out
+on the CPU. On the CPU the torch step is ~40 tensor ops on a few hundred elements, so its cost
+is dispatch; ``numba`` (the default for CPU inputs) does a step's arithmetic after the map query
+in one compiled call (:mod:`egonemo.predict._cliff_numba`), equal to the torch step for the
+same draws (tested).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import overload
+from typing import Literal, NamedTuple, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -80,7 +95,11 @@ class CliffLHMPConfig:
     no_history_speed_mps: float = 0.0
     """Speed of a pedestrian with fewer than two finite observed positions."""
     seed: int = 0
-    """Seed of the sampling generator when no generator is passed."""
+    """Seed of the sampling generator (a CPU one) when no generator is passed."""
+    backend: Literal["auto", "torch", "numba"] = "auto"
+    """Where the per-step arithmetic runs: torch ops on the inputs' device, or one compiled
+    numba call per step (on the CPU; outputs go back to the inputs' device). ``auto``: numba
+    for CPU inputs."""
 
 
 def constant_velocity_rollouts(
@@ -113,6 +132,15 @@ def constant_velocity_rollouts(
     )
 
 
+class _Draws(NamedTuple):
+    """The random numbers of a CLiFF-LHMP rollout, float64 on the generator's device."""
+
+    uniform: Tensor
+    """(H, B) in [0, 1): picks each step's component by inverse CDF."""
+    normal: Tensor
+    """(H, 2, B) standard normals of each step's heading draw."""
+
+
 def cliff_lhmp_rollouts(
     field: MoDField,
     observed_xy: npt.ArrayLike | Tensor,
@@ -122,14 +150,23 @@ def cliff_lhmp_rollouts(
     config: CliffLHMPConfig | None = None,
     generator: torch.Generator | None = None,
 ) -> Rollouts:
-    """CLiFF-LHMP's full record: ``k`` sampled rollouts per pedestrian (module docstring)."""
+    """CLiFF-LHMP's full record: ``k`` sampled rollouts per pedestrian (module docstring).
+
+    The outputs are on ``observed_xy``'s device; ``generator`` may be on any device.
+    """
     cfg = config or CliffLHMPConfig()
     horizon, k = step_count("horizon", horizon), step_count("k", k)
     check_common(dt_s, horizon, k, cfg.fallback)
+    if cfg.backend not in ("auto", "torch", "numba"):
+        raise ValueError(f"backend must be auto, torch or numba, got {cfg.backend!r}")
     obs = as_observed(observed_xy)
-    gen = generator or torch.Generator(device=obs.device).manual_seed(cfg.seed)
+    gen = generator or torch.Generator().manual_seed(cfg.seed)
     num_ped = obs.shape[0]
     num_roll = num_ped * k
+    draws = _Draws(
+        torch.rand((horizon, num_roll), generator=gen, dtype=torch.float64, device=gen.device),
+        torch.randn((horizon, 2, num_roll), generator=gen, dtype=torch.float64, device=gen.device),
+    )
     v = observed_velocity(
         obs,
         dt_s,
@@ -138,51 +175,144 @@ def cliff_lhmp_rollouts(
         sigma_steps=cfg.sigma_steps,
         no_history_speed_mps=cfg.no_history_speed_mps,
     )
-    pos = obs[:, -1].repeat_interleave(k, 0)  # (B, 2), rollout b = p·k + j
-    speed = v.speed_mps.repeat_interleave(k)
-    heading = v.heading_rad.repeat_interleave(k)
-    obs_speed = speed
+    start = (obs[:, -1].repeat_interleave(k, 0), v.speed_mps.repeat_interleave(k))
+    heading = v.heading_rad.repeat_interleave(k)  # rollout b = p·k + j
+    if cfg.backend == "numba" or (cfg.backend == "auto" and obs.device.type == "cpu"):
+        xy, speed, heading, fallback = _cliff_numba(field, *start, heading, draws, dt_s, cfg)
+    else:
+        xy, speed, heading, fallback = _cliff_torch(field, *start, heading, draws, dt_s, cfg)
+    if cfg.fallback == "end":
+        # The reference stops at a position without map: no further positions are predicted.
+        gone = torch.cumsum(fallback.long(), dim=1) > 0
+        xy = torch.where(gone[..., None], math.nan, xy)
+    return Rollouts(
+        xy.reshape(num_ped, k, horizon, 2),
+        speed.reshape(num_ped, k, horizon),
+        heading.reshape(num_ped, k, horizon),
+        fallback.reshape(num_ped, k, horizon),
+    )
 
-    out_xy = torch.empty(num_roll, horizon, 2, dtype=obs.dtype, device=obs.device)
-    out_speed = torch.empty(num_roll, horizon, dtype=obs.dtype, device=obs.device)
+
+def _cliff_torch(
+    field: MoDField,
+    pos: Tensor,
+    speed: Tensor,
+    heading: Tensor,
+    draws: _Draws,
+    dt_s: float,
+    cfg: CliffLHMPConfig,
+) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """The rollout loop in torch ops on ``pos``'s device: positions ``(B, H, 2)``; speeds,
+    headings in [0, 2π) and fallback flags ``(B, H)``."""
+    device, dtype = pos.device, pos.dtype
+    num_roll, horizon = pos.shape[0], draws.uniform.shape[0]
+    uniform = draws.uniform.to(device=device, dtype=dtype)
+    normal = draws.normal.to(device=device, dtype=dtype)
+    obs_speed = speed
+    out_xy = torch.empty(num_roll, horizon, 2, dtype=dtype, device=device)
+    out_speed = torch.empty(num_roll, horizon, dtype=dtype, device=device)
     out_heading = torch.empty_like(out_speed)
-    out_fallback = torch.empty(num_roll, horizon, dtype=torch.bool, device=obs.device)
+    out_fallback = torch.empty(num_roll, horizon, dtype=torch.bool, device=device)
     for t in range(horizon):
-        mix = field.query(pos)
-        weights = mix.weights.to(obs.dtype)  # (B, K)
-        total = weights.sum(-1)
+        mix = field.query(pos).to(device=device, dtype=dtype)
+        weights = mix.weights  # (B, K)
+        cum = torch.cumsum(weights, -1)
+        total = cum[:, -1]
         usable = field_support(field, pos) & (total > 0) & torch.isfinite(total)
-        # Rows without components get uniform weights so the draw is defined; they fall back.
-        safe = torch.where(usable[:, None], weights, torch.ones_like(weights))
-        comp = torch.multinomial(safe, 1, replacement=True, generator=gen)  # (B, 1)
-        noise = torch.randn((2, 1, num_roll), generator=gen, dtype=mix.dtype, device=obs.device)
-        mu_a = mix.mean_heading.gather(1, comp)[:, 0].to(obs.dtype)
-        std_a = mix.std_heading.gather(1, comp)[:, 0].to(obs.dtype)
-        rho = mix.rho.gather(1, comp)[:, 0].to(obs.dtype)
-        n0, n1 = noise[0, 0].to(obs.dtype), noise[1, 0].to(obs.dtype)
-        sampled = mu_a + std_a * (rho * n0 + torch.sqrt((1 - rho) * (1 + rho)) * n1)
+        # Inverse CDF: the number of cumulative weights at or below u·Σw is the component,
+        # capped at the last one of positive weight (u·Σw can round up to Σw).
+        count = (cum <= (uniform[t] * total)[:, None]).sum(-1)
+        index = torch.arange(weights.shape[1], device=device)
+        last = torch.where(weights > 0, index, 0).amax(-1)
+        comp = torch.minimum(count, last)[:, None]  # (B, 1)
+        mu_a = mix.mean_heading.gather(1, comp)[:, 0]
+        std_a = mix.std_heading.gather(1, comp)[:, 0]
+        rho = mix.rho.gather(1, comp)[:, 0]
+        sampled = mu_a + std_a * (
+            rho * normal[t, 0] + torch.sqrt((1 - rho) * (1 + rho)) * normal[t, 1]
+        )
         lam = torch.exp(-cfg.beta * wrap_residual(sampled - heading) ** 2)
         # The weighted circular mean of [θ_s, θ] is the angle of λ·e^{iθ_s} + (1 − λ)·e^{iθ}.
-        blended = torch.angle(torch.polar(lam, sampled) + torch.polar(1 - lam, heading))
+        blended = torch.atan2(
+            lam * torch.sin(sampled) + (1 - lam) * torch.sin(heading),
+            lam * torch.cos(sampled) + (1 - lam) * torch.cos(heading),
+        )
         heading = torch.where(usable, blended, heading)
         if cfg.fallback == "stop":
             speed = torch.where(usable, obs_speed, torch.zeros_like(speed))
-        pos = pos + dt_s * torch.view_as_real(torch.polar(speed, heading))
+        pos = pos + dt_s * torch.stack([speed * torch.cos(heading), speed * torch.sin(heading)], -1)
         out_xy[:, t] = pos
         out_speed[:, t] = speed
-        out_heading[:, t] = wrap_heading(heading)
+        out_heading[:, t] = heading
         out_fallback[:, t] = ~usable
+    return out_xy, out_speed, wrap_heading(out_heading), out_fallback
 
-    if cfg.fallback == "end":
-        # The reference stops at a position without map: no further positions are predicted.
-        gone = torch.cumsum(out_fallback.long(), dim=1) > 0
-        out_xy = torch.where(gone[..., None], math.nan, out_xy)
-    return Rollouts(
-        out_xy.reshape(num_ped, k, horizon, 2),
-        out_speed.reshape(num_ped, k, horizon),
-        out_heading.reshape(num_ped, k, horizon),
-        out_fallback.reshape(num_ped, k, horizon),
+
+def _cliff_numba(
+    field: MoDField,
+    pos: Tensor,
+    speed: Tensor,
+    heading: Tensor,
+    draws: _Draws,
+    dt_s: float,
+    cfg: CliffLHMPConfig,
+) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """The rollout loop with a step's arithmetic in one compiled call (on the CPU)."""
+    from egonemo.predict._cliff_numba import cliff_step
+
+    device, dtype = pos.device, pos.dtype
+    num_roll, horizon = pos.shape[0], draws.uniform.shape[0]
+    xy_np, speed_np, heading_np = _f64(pos), _f64(speed), _f64(heading)
+    obs_speed = speed_np.copy()
+    uniform, normal = _f64(draws.uniform), _f64(draws.normal)
+    out_xy = np.empty((num_roll, horizon, 2))
+    out_speed = np.empty((num_roll, horizon))
+    out_heading = np.empty((num_roll, horizon))
+    out_fallback = np.empty((num_roll, horizon), dtype=bool)
+    fast = getattr(field, "query_arrays", None)  # optional fast path (see LidarMoDField)
+    for t in range(horizon):
+        params = fast(xy_np) if fast is not None else None
+        if params is not None:
+            support = np.asarray(field.contains(xy_np), dtype=bool)
+            log_w, _, mean_a, _, std_a, rho = params
+        else:
+            query_xy = torch.as_tensor(xy_np.copy(), dtype=dtype)
+            mix = field.query(query_xy)
+            support = field_support(field, query_xy).numpy()
+            log_w, mean_a, std_a, rho = (
+                _f64(p) for p in (mix.log_weights, mix.mean_heading, mix.std_heading, mix.rho)
+            )
+        cliff_step(
+            t,
+            np.exp(log_w),
+            mean_a,
+            std_a,
+            rho,
+            support,
+            uniform[t],
+            normal[t],
+            xy_np,
+            speed_np,
+            heading_np,
+            obs_speed,
+            out_xy,
+            out_speed,
+            out_heading,
+            out_fallback,
+            dt_s,
+            cfg.beta,
+            cfg.fallback == "stop",
+        )
+    return (
+        torch.from_numpy(out_xy).to(device=device, dtype=dtype),
+        torch.from_numpy(out_speed).to(device=device, dtype=dtype),
+        torch.from_numpy(out_heading).to(device=device, dtype=dtype),
+        torch.from_numpy(out_fallback).to(device=device),
     )
+
+
+def _f64(t: Tensor) -> np.ndarray:
+    return np.ascontiguousarray(t.detach().cpu().numpy(), dtype=np.float64)
 
 
 @overload

@@ -116,3 +116,22 @@ def test_cliff_lhmp_without_support_constant_velocity_or_end(backend):
     np.testing.assert_allclose(cv, constant_velocity(None, obs, DT, 6, 3), atol=1e-12)
     ended = cliff_lhmp(field, obs, DT, 6, 3, CliffLHMPConfig(fallback="end", backend=backend))
     assert np.isnan(ended).all()
+
+
+def test_constant_velocity_mean_vector_speed_cancels_back_and_forth_jitter() -> None:
+    """A person standing at x = 0 observed at ±3 cm: every step is 6 cm long (0.18 m/s at
+    3 fps), but the steps cancel, so the mean velocity vector is 0.06 m / 6 steps / Δt."""
+    from egonemo.predict.baselines import CVMConfig
+
+    x = torch.tensor([0.03, -0.03] * 3 + [0.03], dtype=torch.float64)  # 7 positions
+    obs = torch.stack([x, torch.zeros_like(x)], -1)[None]  # (1, 7, 2)
+    paper = constant_velocity(None, obs, DT, horizon=12, k=1)
+    robust = constant_velocity(
+        None, obs, DT, horizon=12, k=1, config=CVMConfig(observed_speed="mean_vector")
+    )
+    drift_paper = float(torch.linalg.norm(paper[0, 0, -1] - obs[0, -1]))
+    drift_robust = float(torch.linalg.norm(robust[0, 0, -1] - obs[0, -1]))
+    assert drift_paper > 3 * drift_robust
+    # Uniform weights would give exactly 0.06 m / (6 Δt); the exponential kernel weights the
+    # last steps more, so the bound is loose but far below the step-mean's 0.18 m/s.
+    assert drift_robust / (12 * DT) < 0.06

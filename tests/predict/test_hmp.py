@@ -168,10 +168,11 @@ def test_map_mode_velocity_settles_with_the_appendix_anchor():
     phi = 0.6
     field = uniform_field(diag_mixture([1.0], [1.2], [phi], 0.2, 0.3))
     obs = straight_walker(1.0, 0.0)[None]
-    cfg = HMPConfig(mode_velocity="map")
+    cfg = HMPConfig(mode_velocity="map", anchor="appendix")
     settled = rollout_hmp(field, obs, DT, 96, 1, cfg).heading_rad[0, 0].numpy()
     assert settled[-1] == pytest.approx(phi, abs=0.01)
-    assert settled.max() < 2 * phi  # a damped overshoot (spectral radius √a ≈ 0.89), no runaway
+    # A damped overshoot (spectral radius √a ≈ 0.89), no runaway.
+    assert phi + 0.01 < settled.max() < 2 * phi
 
 
 @pytest.mark.parametrize("anchor", ["observed", "previous"])
@@ -296,8 +297,22 @@ def test_nan_map_output_falls_back_instead_of_poisoning_the_rollout():
         HMPConfig(anchor="previous", match_on="posterior", fallback="stop"),
         HMPConfig(fallback="end", w_th=0.2, no_history_speed_mps=0.5),
         HMPConfig(mode_velocity="map"),
+        HMPConfig(mode_velocity="map", match_on="posterior", anchor="appendix"),
+        HMPConfig(observed_speed="mean_vector", speed_source="observed"),
+        HMPConfig(outside_crop="query", fallback="end"),
+        HMPConfig(start="stop_aware", stop_speed_mps=0.6, start_walk_prob=0.3),
     ],
-    ids=["defaults", "observed", "previous-posterior-stop", "end", "map-velocity"],
+    ids=[
+        "defaults",
+        "observed",
+        "previous-posterior-stop",
+        "end",
+        "map-velocity",
+        "map-velocity-posterior-appendix",
+        "mean-vector-speed",
+        "query-outside",
+        "stop-aware",
+    ],
 )
 def test_numba_and_torch_backends_agree(cfg):
     """The compiled CPU step and the torch step are the same algorithm."""

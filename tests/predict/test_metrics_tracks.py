@@ -70,7 +70,9 @@ def test_windows_from_a_hand_made_track():
     t = np.concatenate([np.arange(19) / 6.0, [0.5]])
     ids = np.array([7] * 19 + [8])
     x = np.concatenate([t[:19], [5.0]])
-    cfg = WindowConfig(fps=3.0, max_observed_steps=4, future_steps=6, stride_steps=2)
+    cfg = WindowConfig(
+        fps=3.0, max_observed_steps=4, min_observed_steps=2, future_steps=6, stride_steps=2
+    )
     win, counts = make_windows(t, ids, x, np.zeros_like(x), cfg)
     # Grid 0, 1/3, ..., 3 s: 10 points; currents 1, 3, 5, 7 (each needs one future point).
     assert counts.tracks == 2 and counts.tracks_too_short == 1 and counts.windows == 4
@@ -81,6 +83,34 @@ def test_windows_from_a_hand_made_track():
     np.testing.assert_allclose(win.future_xy[0, :, 0], [2 / 3, 1, 4 / 3, 5 / 3, 2, 7 / 3])
     np.testing.assert_array_equal(win.num_future, [6, 6, 4, 2])
     assert counts.windows_short_future == 2
+
+
+def test_windows_have_the_full_history_by_default():
+    # x = t sampled at 3 Hz for 3 s: 10 grid points; 4 observed steps, stride 2: the first
+    # window ends at step 3 (the first with 4 positions), then 5 and 7.
+    t = np.arange(10) / 3.0
+    cfg = WindowConfig(fps=3.0, max_observed_steps=4, future_steps=6, stride_steps=2)
+    win, _ = make_windows(t, np.zeros(10, int), t, np.zeros(10), cfg)
+    np.testing.assert_allclose(win.t_now_s, [1.0, 5 / 3, 7 / 3])
+    np.testing.assert_array_equal(win.num_observed, [4, 4, 4])
+    np.testing.assert_allclose(win.observed_xy[0, :, 0], [0.0, 1 / 3, 2 / 3, 1.0])
+    # A 3-point segment cannot give a full history: too short, counted.
+    _, short = make_windows(t[:3], np.zeros(3, int), t[:3], np.zeros(3), cfg)
+    assert short.windows == 0 and short.tracks_too_short == 1
+
+
+def test_paper_windows_have_seven_observed_positions_each():
+    t = np.arange(60) / 3.0
+    win, _ = make_windows(t, np.zeros(60, int), t, np.zeros(60), WindowConfig())
+    np.testing.assert_array_equal(win.num_observed, 7)
+    np.testing.assert_allclose(win.t_now_s, [2.0, 6.0, 10.0, 14.0, 18.0])
+
+
+def test_min_observed_steps_above_max_is_an_error():
+    with pytest.raises(ValueError, match="min_observed_steps"):
+        make_windows(
+            [0.0], [0], [0.0], [0.0], WindowConfig(max_observed_steps=3, min_observed_steps=4)
+        )
 
 
 def test_windows_split_at_gaps():

@@ -54,3 +54,50 @@ def test_push_equals_recomputing_over_the_longer_history():
     full = VelocityAverage.from_history(track, 0.333, 1.5)
     for a, b in zip(pushed[:3], full[:3], strict=True):
         torch.testing.assert_close(a, b)
+
+
+def test_mean_vector_speed_cancels_back_and_forth_steps():
+    # Steps (1, 0) then (-1, 0) at dt = 1 s, weights w and 1: the step speeds are both 1, the
+    # weighted mean velocity is (w - 1, 0) / (w + 1).
+    track = _t([[[0, 0], [1, 0], [0, 0]]])
+    w = math.exp(-1 / 1.5)
+    assert observed_velocity(track, 1.0).speed_mps.item() == pytest.approx(1.0)
+    vec = observed_velocity(track, 1.0, speed_estimate="mean_vector")
+    assert vec.speed_mps.item() == pytest.approx((1 - w) / (1 + w))
+    assert vec.heading_rad.item() == pytest.approx(math.pi)
+    gauss = observed_velocity(track, 1.0, kernel="gaussian", speed_estimate="mean_vector")
+    wg = math.exp(-0.5 / 1.5**2)
+    assert gauss.speed_mps.item() == pytest.approx((1 - wg) / (1 + wg))
+
+
+def test_both_speed_estimates_agree_on_a_straight_walk():
+    track = _t([[[0, 0], [0.4, 0.3], [0.8, 0.6], [1.2, 0.9]]])
+    a = observed_velocity(track, 0.5)
+    b = observed_velocity(track, 0.5, speed_estimate="mean_vector")
+    assert a.speed_mps.item() == pytest.approx(1.0) and b.speed_mps.item() == pytest.approx(1.0)
+
+
+def test_mean_vector_speed_of_a_jittering_standing_person_is_small():
+    """The issue's figures: 3 cm noise gives ~0.16 m/s from step speeds, ~0.03 from the mean."""
+    gen = torch.Generator().manual_seed(0)
+    track = 0.03 * torch.randn(2000, 7, 2, generator=gen, dtype=torch.float64)
+    step = observed_velocity(track, 1 / 3).speed_mps.mean().item()
+    vec = observed_velocity(track, 1 / 3, speed_estimate="mean_vector").speed_mps.mean().item()
+    assert 0.13 < step < 0.19
+    assert vec < 0.05
+
+
+def test_push_keeps_the_mean_vector_speed_equal_to_recomputing():
+    track = _t([[[0, 0], [0.4, 0.1], [0.2, 0.1], [0.5, 0.3]]])
+    avg = VelocityAverage.from_history(track[:, :3], 0.333, 1.5)
+    step = track[:, 3] - track[:, 2]
+    pushed = avg.push(torch.hypot(step[:, 0], step[:, 1]) / 0.333, step / 0.333)
+    speed, _ = pushed.estimate_after_push("mean_vector")
+    full = observed_velocity(track, 0.333, speed_estimate="mean_vector")
+    torch.testing.assert_close(speed, full.speed_mps)
+    torch.testing.assert_close(pushed.estimate(speed_estimate="mean_vector").speed_mps, speed)
+
+
+def test_unknown_speed_estimate_is_an_error_naming_it():
+    with pytest.raises(ValueError, match="speed_estimate"):
+        observed_velocity(_t([[[0, 0], [1, 0]]]), 1.0, speed_estimate="median")  # type: ignore[arg-type]

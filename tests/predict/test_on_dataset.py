@@ -11,13 +11,16 @@ import pytest
 
 import egonemo
 from egonemo import cli
+from egonemo.data.sequence import Boxes, Scan
+from egonemo.data.sequence import Sequence as DataSequence
 from egonemo.mixture import SWGMM
 from egonemo.model.estimator import save_checkpoint
 from egonemo.model.network import EgoNeMo
-from egonemo.predict.evaluate import evaluate
+from egonemo.predict.evaluate import WindowMap, evaluate
 from egonemo.predict.on_dataset import (
     SequenceMaps,
     open_split,
+    pool_windows,
     predict_on_sequences,
     sequence_windows,
 )
@@ -128,3 +131,55 @@ def test_predict_command_with_a_checkpoint(
     assert len(lines) == 1 + 3 * 2  # header + 3 methods x 2 horizons
     values = [float(v) for line in lines[1:] for v in line.split(",")[3:7]]
     assert all(math.isfinite(v) for v in values)
+
+
+class _FakeSequence(DataSequence):
+    """Scans at ``scan_times_s`` (each a single point marking its sequence and index), one
+    pedestrian walking along x between ``track_times_s``."""
+
+    def __init__(self, name: str, scan_times_s: np.ndarray, track_times_s: np.ndarray, tid: int):
+        super().__init__()
+        self.name, self.dataset = name, "jrdb"
+        self.frame_ids = np.arange(len(scan_times_s))
+        self.timestamps_s = scan_times_s
+        self.world_T_base = np.repeat(np.eye(4)[None], len(scan_times_s), 0)
+        self.world_T_base[:, 0, 3] = scan_times_s  # a pose unique to each scan
+        self.warnings = []
+        self._track_t, self._tid = track_times_s, tid
+
+    def read_scan(self, i: int) -> Scan:
+        return Scan(np.array([[self.timestamps_s[i], 0, 0, 0]], dtype=np.float32), 0)
+
+    def boxes(self) -> Boxes:
+        n = len(self._track_t)
+        f = np.zeros(n)
+        xy = np.stack([self._track_t - self._track_t[0], f], -1)
+        return Boxes(self._track_t, np.arange(n), np.full(n, self._tid), xy, f, f, f, f)
+
+    def source_files(self) -> list[Path]:
+        return []
+
+
+def test_a_window_before_the_first_scan_gets_its_own_sequences_first_map() -> None:
+    a = _FakeSequence("a", 100.0 + np.arange(11.0), 100.0 + np.arange(0, 10.01, 0.25), tid=1)
+    # Labels of b begin 6 s before its first readable scan.
+    b = _FakeSequence("b", 300.0 + np.arange(11.0), 294.0 + np.arange(0, 16.01, 0.25), tid=2)
+    scans: list[float] = []
+
+    def field_of_scan(points: np.ndarray) -> ConstantField:
+        scans.append(float(points[0, 0]))
+        return ConstantField(SWGMM([1.0], [1.0], [0.0], [[[0.1, 0.0], [0.0, 0.1]]]))
+
+    cfg = WindowConfig(future_steps=6, stride_steps=3)
+    pooled = pool_windows([a, b], field_of_scan, cfg)
+    w = pooled.windows
+    early = np.flatnonzero(w.track_id == 2)[0]  # b's first window: 2 s after its labels begin
+    entry = pooled.map_for(float(w.t_now_s[early]))
+    assert isinstance(entry, WindowMap)
+    assert scans[-1] == 300.0  # b's first scan, not a's last
+    np.testing.assert_allclose(entry.map_T_tracks[0, 3], -300.0)
+    for i in range(len(w.t_now_s)):  # and every window maps into its own sequence
+        entry = pooled.map_for(float(w.t_now_s[i]))
+        assert isinstance(entry, WindowMap)
+        offset = -entry.map_T_tracks[0, 3]
+        assert (offset >= 300.0) == (w.track_id[i] == 2)

@@ -59,6 +59,7 @@ def hmp_step(
     match_prior: bool,
     velocity_from_map: bool,
     fallback: int,
+    speed_from_vector: bool,
 ) -> None:
     """Advance every rollout b by one step, in place (see :func:`rollout_hmp`'s loop).
 
@@ -160,5 +161,8 @@ def hmp_step(
         sums[b, 1] = sums[b, 1] * decay + speed[b]
         sums[b, 2] = sums[b, 2] * decay + vx
         sums[b, 3] = sums[b, 3] * decay + vy
-        obs_speed[b] = sums[b, 1] / sums[b, 0]
+        if speed_from_vector:
+            obs_speed[b] = math.hypot(sums[b, 2], sums[b, 3]) / sums[b, 0]
+        else:
+            obs_speed[b] = sums[b, 1] / sums[b, 0]
         obs_heading[b] = math.atan2(sums[b, 3], sums[b, 2])

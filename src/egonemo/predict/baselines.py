@@ -64,7 +64,7 @@ from egonemo.predict._rollout import (
     step_count,
     to_output,
 )
-from egonemo.predict.observed import Kernel, observed_velocity
+from egonemo.predict.observed import Kernel, SpeedEstimate, observed_velocity
 
 
 @dataclass(frozen=True)
@@ -75,6 +75,9 @@ class CVMConfig:
     """Kernel time scale of the observed velocity (exponential kernel), seconds."""
     no_history_speed_mps: float = 0.0
     """Speed of a pedestrian with fewer than two finite observed positions."""
+    observed_speed: SpeedEstimate = "step_mean"
+    """The observed speed: the weighted mean of step speeds (the paper's), or the length of
+    the weighted mean velocity (``mean_vector``, which cancels position jitter)."""
 
 
 @dataclass(frozen=True)
@@ -116,7 +119,11 @@ def constant_velocity_rollouts(
     check_common(dt_s, horizon, k, "constant_velocity")
     obs = as_observed(observed_xy)
     v = observed_velocity(
-        obs, dt_s, time_scale_s=cfg.sigma_t_s, no_history_speed_mps=cfg.no_history_speed_mps
+        obs,
+        dt_s,
+        time_scale_s=cfg.sigma_t_s,
+        no_history_speed_mps=cfg.no_history_speed_mps,
+        speed_estimate=cfg.observed_speed,
     )
     step = dt_s * torch.stack(
         [v.speed_mps * torch.cos(v.heading_rad), v.speed_mps * torch.sin(v.heading_rad)], -1

@@ -50,11 +50,16 @@ Decisions where the paper leaves room (each a field of :class:`HMPConfig`):
   "anchoring the adjustment to the observed angle" as the appendix puts it) is stable,
   converging at rate ``1 − g``; ``anchor="previous"`` is CLiFF-style blending from θ_{t−1}.
 - **Mode velocity.** ``mode_velocity="posterior"`` (default) takes v_{M,t} from the
-  reweighted component, as "a posterior distribution" and its "mode velocity" read. The name
+  reweighted component, as "a posterior distribution" and its "mode velocity" read; the
+  closest mode is still chosen on the map's means (``match_on="prior"``), so the choice and
+  the heading update use two different velocities of one component. The name
   ``reweightDistribution`` also admits reweighting only the weights and keeping the map's
-  means (``"map"``): then the appendix anchoring is stable (linearised spectral radius
-  ``√a`` ≈ 0.89: a turn overshoots and rings down), but σ_ρ has almost no effect and a
-  chosen mode's speed is taken at once.
+  means (``"map"``), which uses the map's mean for both. With the default anchor it turns
+  without overshoot (θ_t = θ_obs + κΔ stays between the lagging θ_obs and the fixed θ_M;
+  a turn of Δ ≳ 1 rad is nearly suppressed, κ(1) = e⁻⁵, where the posterior reading turns
+  in small steps); with the appendix anchoring it is stable (linearised spectral radius
+  ``√a`` ≈ 0.89: a turn overshoots and rings down). σ_ρ has almost no effect and a chosen
+  mode's speed is taken at once. Both backends implement both readings (tested equal).
 - **Which mode is "closest".** ``match_on="prior"`` (default) compares the *map's*
   component means (before reweighting) with the map mean of the mode followed at t−1. The
   posterior means all move with the current velocity (the transition Gaussian is much tighter
@@ -72,6 +77,29 @@ Decisions where the paper leaves room (each a field of :class:`HMPConfig`):
   posterior weight; rollout j takes rank ``j mod n`` (n of them). So with K > k the k heaviest
   start rollouts; with n < k the ranks repeat (n = 1: all rollouts follow the top mode and are
   identical), which keeps the output shape fixed and never invents a mode.
+- **Observed speed** (``observed_speed``). ``"step_mean"`` (default; the paper's
+  ``getObservedVelocity`` read as the weighted mean of step speeds) adds position noise to the
+  speed: a standing person with 3 cm noise reads 0.16 m/s and drifts 0.6 m by H = 12.
+  ``"mean_vector"`` takes the length of the weighted mean velocity (noise cancels: 0.03 m/s);
+  it is used for v_0 and every re-estimate, in both backends.
+- **Outside the map's support** (``outside_crop``). ``"fallback"`` (default) applies
+  ``fallback`` where ``field.contains`` is False. ``"query"`` queries the map there anyway,
+  as the paper does; what comes back is the field's own extension: ``LidarMoDField`` reads
+  the border features of the crop (the paper's network reads zero-padded ones), a
+  ``GridField`` its nearest cell. Rows with NaN still fall back.
+- **Start of a standing pedestrian** (``start``). ``"paper"`` (default): v_0 = v_obs, so a
+  standing person moves off with whatever speed the noise gives. ``"stop_aware"``: a
+  pedestrian whose weighted mean displacement per second (the ``mean_vector`` speed, whatever
+  ``observed_speed`` says) is below ``stop_speed_mps`` is standing. The map at its position
+  decides whether standing people there start walking: with the speed marginal of component
+  c being N(μ_c, σ_c²), the probability of moving is ``p = Σ_c w_c Φ((μ_c − ρ_stop)/σ_c)``
+  (any MoDField's ``query`` gives it; the frequency of a LidarMoDField says how many people
+  pass, not whether they stand, and other fields lack it). If ``p ≥ start_walk_prob`` and the
+  position is in the map's support (or ``outside_crop="query"``), rollout j starts with the
+  map mean velocity of the (j mod n)-th component ranked by its moving mass
+  ``w_c Φ(…)`` among those with a share above ``w_th``, as if the history had had that
+  velocity, and follows that mode; otherwise all its rollouts stand still for the horizon
+  (speed 0, never a fallback). Pedestrians with no observed velocity are not "standing".
 - **No observed velocity** (T_obs = 1 or a single finite position): speed
   ``no_history_speed_mps`` (0: the person stays put unless the mode's speed takes over) and
   heading 0.
@@ -79,14 +107,16 @@ Decisions where the paper leaves room (each a field of :class:`HMPConfig`):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Literal, overload
+from typing import Literal, NamedTuple, overload
 
 import numpy as np
 import numpy.typing as npt
 import torch
 from torch import Tensor
 
+from egonemo.config import ConfigError
 from egonemo.field import MoDField
 from egonemo.mixture import SWGMM, wrap_heading, wrap_residual
 from egonemo.predict._rollout import (
@@ -98,7 +128,14 @@ from egonemo.predict._rollout import (
     step_count,
     to_output,
 )
-from egonemo.predict.observed import VelocityAverage
+from egonemo.predict.observed import SPEED_ESTIMATES, SpeedEstimate, VelocityAverage
+
+_CHOICES: dict[str, tuple[str, ...]] = {
+    "backend": ("auto", "torch", "numba"),
+    "observed_speed": SPEED_ESTIMATES,
+    "outside_crop": ("fallback", "query"),
+    "start": ("paper", "stop_aware"),
+}
 
 
 @dataclass(frozen=True)
@@ -139,6 +176,25 @@ class HMPConfig:
     backend: Literal["auto", "torch", "numba"] = "auto"
     """Where the per-step arithmetic runs: torch ops on the inputs' device, or one compiled
     numba call per step (CPU only; ~10x fewer dispatches). ``auto``: numba for CPU inputs."""
+    observed_speed: SpeedEstimate = "step_mean"
+    """Speed of ``getObservedVelocity``: ``step_mean``, the weighted mean of the step speeds
+    (the paper's reading; position noise adds to it), or ``mean_vector``, the length of the
+    weighted mean velocity (noise cancels). Used for v_0 and for every re-estimate."""
+    outside_crop: Literal["fallback", "query"] = "fallback"
+    """Where ``field.contains`` is False: apply ``fallback`` (constant velocity by default), or
+    ``query`` the map there anyway, as the paper does (its network reads zero-padded features
+    outside the crop; what a field answers there is the field's own extension)."""
+    start: Literal["paper", "stop_aware"] = "paper"
+    """``paper``: every rollout starts with v_0 = v_obs. ``stop_aware``: a pedestrian whose
+    observed mean displacement is below ``stop_speed_mps`` stands still for the whole horizon
+    unless the map at its position puts probability ≥ ``start_walk_prob`` on speeds above
+    ``stop_speed_mps``; then its rollouts start walking along the map's moving modes."""
+    stop_speed_mps: float = 0.1
+    """Standing threshold of ``start="stop_aware"``, m/s: on the length of the weighted mean
+    observed velocity (3 cm of position noise reads ~0.03 m/s there, a slow walk ~0.5)."""
+    start_walk_prob: float = 0.5
+    """``start="stop_aware"``: a standing pedestrian starts walking where the map's probability
+    of a speed above ``stop_speed_mps`` is at least this (0.5: the more likely of the two)."""
 
 
 def reweighted_modes(
@@ -183,18 +239,28 @@ def rollout_hmp(
     cfg = config or HMPConfig()
     horizon, k = step_count("horizon", horizon), step_count("k", k)
     check_common(dt_s, horizon, k, cfg.fallback)
-    if cfg.backend not in ("auto", "torch", "numba"):
-        raise ValueError(f"backend must be auto, torch or numba, got {cfg.backend!r}")
+    check_config(cfg)
     obs = as_observed(observed_xy)
+    start = initial_state(field, obs, dt_s, k, cfg)
     if cfg.backend == "numba" or (cfg.backend == "auto" and obs.device.type == "cpu"):
-        xy, speed, heading, fallback = _rollout_numba(field, obs, dt_s, horizon, k, cfg)
+        xy, speed, heading, fallback = _rollout_numba(field, obs, dt_s, horizon, k, cfg, start)
     else:
-        xy, speed, heading, fallback = _rollout_torch(field, obs, dt_s, horizon, k, cfg)
+        xy, speed, heading, fallback = _rollout_torch(field, obs, dt_s, horizon, k, cfg, start)
     if cfg.fallback == "end":
         # A rollout ends at its first step without a mode: that position is still its last.
         gone = torch.cumsum(fallback.long(), dim=1) > 0
         gone = torch.cat([torch.zeros_like(gone[:, :1]), gone[:, :-1]], dim=1)
         xy = torch.where(gone[..., None], torch.nan, xy)
+    if bool(start.standing.any()):
+        # Standing pedestrians stay where they are (the rollouts were computed for them too:
+        # simpler than a ragged batch, and stop_aware is not the benchmarked default).
+        stand = start.standing[:, None]
+        x0 = obs[:, -1].repeat_interleave(k, 0)[:, None, :].expand_as(xy)
+        xy = torch.where(stand[..., None], x0, xy)
+        speed = torch.where(stand, torch.zeros_like(speed), speed)
+        theta_obs = torch.atan2(start.avg.velocity_sum[:, 1], start.avg.velocity_sum[:, 0])
+        heading = torch.where(stand, theta_obs[:, None].to(heading.dtype), heading)
+        fallback = fallback & ~stand
     num_ped = obs.shape[0]
     return Rollouts(
         xy.reshape(num_ped, k, horizon, 2),
@@ -204,24 +270,112 @@ def rollout_hmp(
     )
 
 
+def check_config(cfg: HMPConfig) -> None:
+    """ConfigError naming the field of ``cfg`` whose value is not allowed."""
+    for name, allowed in _CHOICES.items():
+        value = getattr(cfg, name)
+        if value not in allowed:
+            raise ConfigError(f"HMPConfig.{name} must be one of {allowed}, got {value!r}")
+    if not (math.isfinite(cfg.stop_speed_mps) and cfg.stop_speed_mps >= 0):
+        raise ConfigError(f"HMPConfig.stop_speed_mps must be >= 0, got {cfg.stop_speed_mps}")
+    if not 0.0 <= cfg.start_walk_prob <= 1.0:
+        raise ConfigError(f"HMPConfig.start_walk_prob must be in [0, 1], got {cfg.start_walk_prob}")
+
+
+class InitialState(NamedTuple):
+    """The state of the B = P·k rollouts before the first step (rollout b = p·k + j)."""
+
+    avg: VelocityAverage
+    """(B) the observed-velocity sums; v_0 is their estimate."""
+    assigned: Tensor
+    """(B,) bool: the rollout already follows a mode (a stop-aware start)."""
+    mode_v: Tensor
+    """(B, 2) that mode's map velocity, m/s (0 where not assigned)."""
+    standing: Tensor
+    """(B,) bool: the pedestrian stands for the whole horizon (stop-aware start)."""
+
+
+def initial_state(
+    field: MoDField, obs: Tensor, dt_s: float, k: int, cfg: HMPConfig
+) -> InitialState:
+    """v_0 of every rollout: the observed velocity, or for ``start="stop_aware"`` (see the
+    module docstring) standing still or the velocity of a moving map mode."""
+    avg = VelocityAverage.from_history(obs, dt_s, cfg.sigma_t_s)
+    num_roll = obs.shape[0] * k
+    rep = avg.repeat_interleave(k)
+    mode_v = torch.zeros(num_roll, 2, dtype=obs.dtype, device=obs.device)
+    assigned = torch.zeros(num_roll, dtype=torch.bool, device=obs.device)
+    standing = torch.zeros_like(assigned)
+    if cfg.start == "paper":
+        return InitialState(rep, assigned, mode_v, standing)
+    moving = avg.estimate(speed_estimate="mean_vector")
+    still = moving.has_velocity & (moving.speed_mps < cfg.stop_speed_mps)  # (P,)
+    if not bool(still.any()):
+        return InitialState(rep, assigned, mode_v, standing)
+    idx = torch.nonzero(still).flatten()  # (S,)
+    x0 = obs[idx, -1]
+    prior = field.query(x0).to(x0.device)  # a map on another device than the tracks
+    # Probability of a speed above the threshold, per component: the speed marginal of a
+    # component is N(μ_ρ, σ_ρ²) (the wrapping is in heading only).
+    z = (prior.mean_speed.double() - cfg.stop_speed_mps) / prior.std_speed.double()
+    mass = prior.weights.double() * 0.5 * torch.erfc(-z / math.sqrt(2.0))  # (S, K)
+    mass = mass.to(device=obs.device)
+    p_move = mass.sum(-1)
+    walks = torch.isfinite(p_move) & (p_move >= cfg.start_walk_prob)
+    if cfg.outside_crop == "fallback":
+        walks &= field_support(field, x0)
+    # Rollout j of a starter takes the (j mod n)-th moving component by moving mass, among
+    # those with a share above w_th (the top one always counts): "one rollout per mode".
+    share = mass / p_move.clamp(min=1e-300)[:, None]
+    usable = share > cfg.w_th
+    usable[torch.arange(len(idx), device=obs.device), share.argmax(-1)] = True
+    order = torch.argsort(torch.where(usable, share, -1.0), dim=-1, descending=True, stable=True)
+    rank = torch.arange(k, device=obs.device)
+    comp = order.gather(1, rank[None, :] % usable.sum(-1, keepdim=True))  # (S, k)
+    speed_c = prior.mean_speed.to(obs).gather(1, comp).clamp(min=0.0)
+    heading_c = prior.mean_heading.to(obs).gather(1, comp)
+    v_c = torch.stack([speed_c * torch.cos(heading_c), speed_c * torch.sin(heading_c)], -1)
+    rows = (idx[:, None] * k + rank[None, :]).flatten()  # (S·k,)
+    go = walks.repeat_interleave(k)
+    w = rep.weight[rows]
+    new_speed_sum = torch.where(go, w * speed_c.flatten(), rep.speed_sum[rows])
+    new_velocity_sum = torch.where(
+        go[:, None], w[:, None] * v_c.reshape(-1, 2), rep.velocity_sum[rows]
+    )
+    speed_sum, velocity_sum = rep.speed_sum.clone(), rep.velocity_sum.clone()
+    speed_sum[rows], velocity_sum[rows] = new_speed_sum, new_velocity_sum
+    mode_v[rows] = torch.where(go[:, None], v_c.reshape(-1, 2), mode_v[rows])
+    assigned[rows] = go
+    standing[rows] = ~go
+    rep = VelocityAverage(rep.weight, speed_sum, velocity_sum, rep.decay)
+    return InitialState(rep, assigned, mode_v, standing)
+
+
 def _rollout_numba(
-    field: MoDField, obs: Tensor, dt_s: float, horizon: int, k: int, cfg: HMPConfig
+    field: MoDField,
+    obs: Tensor,
+    dt_s: float,
+    horizon: int,
+    k: int,
+    cfg: HMPConfig,
+    start: InitialState,
 ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
     """The rollout loop with the per-step arithmetic in one compiled call (CPU)."""
     from egonemo.predict._hmp_numba import ANCHORS, FALLBACKS, hmp_step
 
     num_ped = obs.shape[0]
     num_roll = num_ped * k
-    avg = VelocityAverage.from_history(obs, dt_s, cfg.sigma_t_s).repeat_interleave(k)
-    v_obs = avg.estimate(cfg.no_history_speed_mps)
+    avg = start.avg
+    v_obs = avg.estimate(cfg.no_history_speed_mps, cfg.observed_speed)
     speed, heading = _f64(v_obs.speed_mps), _f64(v_obs.heading_rad)
     obs_speed, obs_heading = speed.copy(), heading.copy()
     sums = np.column_stack([_f64(avg.weight), _f64(avg.speed_sum), _f64(avg.velocity_sum)])
     pos = _f64(obs[:, -1].repeat_interleave(k, 0))
     pos += dt_s * speed[:, None] * np.column_stack([np.cos(heading), np.sin(heading)])
-    mode_v = np.zeros((num_roll, 2))
-    assigned = np.zeros(num_roll, dtype=bool)
+    mode_v = _f64(start.mode_v)
+    assigned = start.assigned.cpu().numpy().copy()
     rank = np.tile(np.arange(k), num_ped)
+    query_outside = cfg.outside_crop == "query"
     out_xy = np.empty((num_roll, horizon, 2))
     out_speed = np.empty((num_roll, horizon))
     out_heading = np.empty((num_roll, horizon))
@@ -230,11 +384,19 @@ def _rollout_numba(
     for t in range(horizon):
         params = fast(pos) if fast is not None else None
         if params is not None:
-            support = np.asarray(field.contains(pos), dtype=bool)
+            support = (
+                np.ones(num_roll, dtype=bool)
+                if query_outside
+                else np.asarray(field.contains(pos), dtype=bool)
+            )
         else:
             query_xy = torch.as_tensor(pos.copy(), dtype=obs.dtype)
             prior = field.query(query_xy)
-            support = field_support(field, query_xy).numpy()
+            support = (
+                np.ones(num_roll, dtype=bool)
+                if query_outside
+                else field_support(field, query_xy).numpy()
+            )
             params = tuple(
                 _f64(p)
                 for p in (
@@ -280,6 +442,7 @@ def _rollout_numba(
             cfg.match_on == "prior",
             cfg.mode_velocity == "map",
             FALLBACKS[cfg.fallback],
+            cfg.observed_speed == "mean_vector",
         )
     return (
         torch.from_numpy(out_xy).to(obs.dtype),
@@ -294,23 +457,27 @@ def _f64(t: Tensor) -> np.ndarray:
 
 
 def _rollout_torch(
-    field: MoDField, obs: Tensor, dt_s: float, horizon: int, k: int, cfg: HMPConfig
+    field: MoDField,
+    obs: Tensor,
+    dt_s: float,
+    horizon: int,
+    k: int,
+    cfg: HMPConfig,
+    start: InitialState,
 ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
     """The rollout loop in torch ops on the inputs' device."""
     num_ped = obs.shape[0]
-    num_roll = num_ped * k
     device, dtype = obs.device, obs.dtype
     speed_var = cfg.speed_std_mps**2
     heading_var = (cfg.heading_std_rate_rad_per_s * dt_s) ** 2
 
-    avg = VelocityAverage.from_history(obs, dt_s, cfg.sigma_t_s).repeat_interleave(k)
-    v_obs = avg.estimate(cfg.no_history_speed_mps)
+    avg = start.avg
+    v_obs = avg.estimate(cfg.no_history_speed_mps, cfg.observed_speed)
     obs_speed, obs_heading = v_obs.speed_mps, v_obs.heading_rad  # v_obs, (B,)
     pos = obs[:, -1].repeat_interleave(k, 0)  # (B, 2), rollout b = p·k + j
     speed, heading = obs_speed, obs_heading  # v_{t−1}; headings unwrapped inside the loop
-    zeros = torch.zeros(num_roll, dtype=dtype, device=device)
-    mode_v = torch.complex(zeros, zeros)  # v_{M,t−1} (map means) as v_x + i·v_y
-    assigned = torch.zeros(num_roll, dtype=torch.bool, device=device)
+    mode_v = torch.complex(start.mode_v[:, 0], start.mode_v[:, 1])  # v_{M,t−1} as v_x + i·v_y
+    assigned = start.assigned.clone()
     rank = torch.arange(k, device=device).repeat(num_ped)  # j of each rollout
     out_xy, out_speed, out_heading, out_fallback = [], [], [], []
 
@@ -319,12 +486,14 @@ def _rollout_torch(
     velocity = torch.view_as_real(torch.polar(speed, heading))  # (B, 2)
     for _ in range(horizon):
         pos = pos + dt_s * velocity
-        prior = field.query(pos)
+        prior = field.query(pos).to(pos.device)  # a map on another device than the tracks
         weights, comp_speed, comp_heading = reweighted_modes(
             prior, speed, heading, speed_var, heading_var
         )  # (B, K) each
         # A NaN anywhere in a component makes its whole row's weights NaN: not usable.
-        usable = (weights > cfg.w_th) & field_support(field, pos)[:, None]
+        usable = weights > cfg.w_th
+        if cfg.outside_crop == "fallback":
+            usable = usable & field_support(field, pos)[:, None]
         has_mode = usable.any(-1)  # (B,)
 
         # The usable component closest to the previous mode, in velocity space.
@@ -360,7 +529,7 @@ def _rollout_torch(
         assigned |= has_mode
         velocity = torch.view_as_real(torch.polar(speed, heading))
         avg = avg.push(speed, velocity)
-        obs_speed, obs_heading = avg.estimate_after_push()
+        obs_speed, obs_heading = avg.estimate_after_push(cfg.observed_speed)
 
         out_xy.append(pos)
         out_speed.append(speed)

@@ -9,8 +9,15 @@ less; σ_t = 1.5 s). CLiFF-LHMP instead uses a half-Gaussian over the step index
 
 How speed and heading are averaged:
 
-- speed is the weighted mean of the step speeds ``|v_i|``, so a turning walker does not slow
-  down the way the length of the mean vector would;
+- speed, ``speed_estimate="step_mean"`` (the paper's reading, the default): the weighted mean
+  of the step speeds ``|v_i|``, so a turning walker does not slow down the way the length of
+  the mean vector would. It does not cancel position noise: every step of a standing person
+  has a positive length, so 3 cm of noise at 3 fps reads as ~0.16 m/s (0.6 m of drift over
+  12 predicted steps);
+- speed, ``speed_estimate="mean_vector"``: the length of the weighted mean velocity vector,
+  ``|Σ w_i v_i| / Σ w_i`` (the weighted mean displacement per second). Noise cancels between
+  steps (the same standing person reads ~0.03 m/s); a walker turning by a total angle φ over
+  the history reads slower by about the factor ``sin(φ/2)/(φ/2)`` (1 % at 0.5 rad);
 - heading is the direction of the weighted mean velocity *vector*, i.e. the circular mean of
   the step headings weighted by kernel × step length. A step of zero length has no direction,
   so it must carry no heading weight (a unit-vector circular mean would count it as 0 rad).
@@ -37,6 +44,14 @@ from torch import Tensor
 from egonemo.mixture import wrap_heading
 
 Kernel = Literal["exponential", "gaussian"]
+SpeedEstimate = Literal["step_mean", "mean_vector"]
+"""How the observed speed is taken from the steps (see the module docstring)."""
+SPEED_ESTIMATES: tuple[str, ...] = ("step_mean", "mean_vector")
+
+
+def check_speed_estimate(speed_estimate: str) -> None:
+    if speed_estimate not in SPEED_ESTIMATES:
+        raise ValueError(f"speed_estimate must be one of {SPEED_ESTIMATES}, got {speed_estimate!r}")
 
 
 class ObservedVelocity(NamedTuple):
@@ -133,21 +148,31 @@ class VelocityAverage(NamedTuple):
             d,
         )
 
-    def estimate(self, no_history_speed_mps: float = 0.0) -> ObservedVelocity:
+    def _speed_numerator(self, speed_estimate: SpeedEstimate) -> Tensor:
+        if speed_estimate == "mean_vector":
+            return torch.hypot(self.velocity_sum[:, 0], self.velocity_sum[:, 1])
+        return self.speed_sum
+
+    def estimate(
+        self, no_history_speed_mps: float = 0.0, speed_estimate: SpeedEstimate = "step_mean"
+    ) -> ObservedVelocity:
         """The current observed velocity ``(B,)``."""
+        check_speed_estimate(speed_estimate)
         total = self.weight
         has = total > 0
         speed = torch.where(
             has,
-            self.speed_sum / torch.where(has, total, torch.ones_like(total)),
+            self._speed_numerator(speed_estimate) / torch.where(has, total, torch.ones_like(total)),
             torch.full_like(total, no_history_speed_mps),
         )
         heading = wrap_heading(torch.atan2(self.velocity_sum[:, 1], self.velocity_sum[:, 0]))
         return ObservedVelocity(speed, heading, has)
 
-    def estimate_after_push(self) -> tuple[Tensor, Tensor]:
+    def estimate_after_push(
+        self, speed_estimate: SpeedEstimate = "step_mean"
+    ) -> tuple[Tensor, Tensor]:
         """Speed and (unwrapped) heading ``(B,)``, valid once a step was pushed (Σw ≥ 1)."""
-        return self.speed_sum / self.weight, torch.atan2(
+        return self._speed_numerator(speed_estimate) / self.weight, torch.atan2(
             self.velocity_sum[:, 1], self.velocity_sum[:, 0]
         )
 
@@ -160,21 +185,30 @@ def observed_velocity(
     time_scale_s: float = 1.5,
     sigma_steps: float = 1.5,
     no_history_speed_mps: float = 0.0,
+    speed_estimate: SpeedEstimate = "step_mean",
 ) -> ObservedVelocity:
     """``getObservedVelocity`` of NaN-padded histories ``(P, T_obs, 2)`` sampled every ``dt_s``.
 
-    See the module docstring for the kernels and the handling of missing steps.
+    See the module docstring for the kernels, the two speed estimates and the handling of
+    missing steps.
     """
+    check_speed_estimate(speed_estimate)
     if kernel == "exponential":
         return VelocityAverage.from_history(observed_xy, dt_s, time_scale_s).estimate(
-            no_history_speed_mps
+            no_history_speed_mps, speed_estimate
         )
     vx, vy, valid = step_velocities(observed_xy, dt_s)
     w = kernel_weights(vx.shape[1], dt_s, kernel, time_scale_s, sigma_steps, dtype=vx.dtype)
     w = w.to(vx.device) * valid
     total = w.sum(1)
     has = total > 0
-    mean_speed = (w * torch.hypot(vx, vy)).sum(1) / torch.where(has, total, torch.ones_like(total))
+    sum_vx, sum_vy = (w * vx).sum(1), (w * vy).sum(1)
+    numerator = (
+        torch.hypot(sum_vx, sum_vy)
+        if speed_estimate == "mean_vector"
+        else (w * torch.hypot(vx, vy)).sum(1)
+    )
+    mean_speed = numerator / torch.where(has, total, torch.ones_like(total))
     speed = torch.where(has, mean_speed, torch.full_like(total, no_history_speed_mps))
-    heading = wrap_heading(torch.atan2((w * vy).sum(1), (w * vx).sum(1)))
+    heading = wrap_heading(torch.atan2(sum_vy, sum_vx))
     return ObservedVelocity(speed, heading, has)

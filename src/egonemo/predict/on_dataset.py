@@ -7,7 +7,9 @@ and lives in that scan's base frame; :class:`SequenceMaps` hands it out with the
 world coordinates into it, and caches one field per scan.
 
 Windows of all sequences are scored together. Their times are shifted so that each sequence
-occupies its own block of ``SEQUENCE_TIME_BLOCK_S`` seconds, which lets the one map provider
+occupies its own block of ``SEQUENCE_TIME_BLOCK_S`` seconds, starting at the earlier of its
+first scan and its first window (a window before the first readable scan gets that scan's
+map, never the previous sequence's), which lets the one map provider
 of :func:`~egonemo.predict.evaluate.evaluate` tell sequences apart by time alone.
 """
 
@@ -110,7 +112,17 @@ def pool_windows(
     for block, seq in enumerate(sequences):
         windows, count = sequence_windows(seq, cfg)
         counts.append(count)
-        start = float(seq.timestamps_s[0]) if len(seq) else 0.0
+        # The block starts at the earlier of the first scan and the first window: labels may
+        # begin before the first readable scan, and a time before the block's start would
+        # fall into the previous sequence's block (its scans and poses).
+        times = np.concatenate([seq.timestamps_s[:1], windows.t_now_s])
+        start = float(times.min()) if len(times) else 0.0
+        if len(times) and float(times.max()) - start >= SEQUENCE_TIME_BLOCK_S:
+            raise DataError(
+                f"sequence {seq.name}: its scans and tracks span "
+                f"{float(times.max()) - start:.0f} s, more than the "
+                f"{SEQUENCE_TIME_BLOCK_S:.0f} s a pooled sequence may span"
+            )
         starts.append(start)
         shift = block * SEQUENCE_TIME_BLOCK_S - start
         parts.append(windows._replace(t_now_s=windows.t_now_s + shift))

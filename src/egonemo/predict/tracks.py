@@ -6,10 +6,13 @@ consecutive samples are more than ``max_gap_s`` apart (interpolating across an o
 would invent a straight walk), then linearly interpolated onto one global time grid
 ``t_origin + n / fps`` shared by all tracks, so the windows that end at the same grid time can
 share one map (the scan at that time). From each segment, windows are cut every
-``stride_steps``: up to ``max_observed_steps`` observed positions ending at the current step
-(NaN-padded at the start when the track began later) and the next ``future_steps`` true
-positions (NaN-padded at the end when it stops earlier; the metrics leave such a window
-unscored at the horizons it does not reach, and count it). Nothing is dropped silently:
+``stride_steps``: ``max_observed_steps`` observed positions ending at the current step and
+the next ``future_steps`` true positions (NaN-padded at the end when it stops earlier; the
+metrics leave such a window unscored at the horizons it does not reach, and count it). The
+first window of a segment ends at its ``min_observed_steps``-th position, by default
+``max_observed_steps``, so every window has the full history; a smaller
+``min_observed_steps`` also cuts earlier windows, NaN-padded at the start (with 2, every
+segment's first window would hold 2 observed positions of 7). Nothing is dropped silently:
 :class:`WindowCounts` says how many tracks were too short to give any window and how many
 windows have a future shorter than ``future_steps``.
 """
@@ -32,8 +35,10 @@ class WindowConfig:
     """Rate of the resampled tracks, Hz (the paper: 3 fps, Δt = 0.333 s)."""
     max_observed_steps: int = 7
     """Observed positions per window, at most (the last is the current position)."""
-    min_observed_steps: int = 2
-    """Observed positions per window, at least (2 give one velocity)."""
+    min_observed_steps: int | None = None
+    """Observed positions per window, at least: a segment's first window ends at its
+    ``min_observed_steps``-th position. None (default): ``max_observed_steps``, so every
+    window has the full history. 2 (one velocity) cuts windows as soon as possible."""
     future_steps: int = 96
     """True future positions kept per window: the largest horizon evaluated."""
     min_future_steps: int = 1
@@ -118,8 +123,13 @@ def make_windows(
         )
     if not (math.isfinite(cfg.fps) and cfg.fps > 0 and cfg.max_gap_s > 0):
         raise ValueError(f"need a finite fps > 0 and max_gap_s > 0, got {cfg.fps}, {cfg.max_gap_s}")
-    if cfg.max_observed_steps < cfg.min_observed_steps or cfg.min_observed_steps < 1:
-        raise ValueError("need 1 <= min_observed_steps <= max_observed_steps")
+    min_obs = cfg.max_observed_steps if cfg.min_observed_steps is None else cfg.min_observed_steps
+    if not 1 <= min_obs <= cfg.max_observed_steps:
+        raise ValueError(
+            "WindowConfig needs 1 <= min_observed_steps <= max_observed_steps, got "
+            f"min_observed_steps={cfg.min_observed_steps}, "
+            f"max_observed_steps={cfg.max_observed_steps}"
+        )
     origin = float(t.min()) if t_origin_s is None and t.size else float(t_origin_s or 0.0)
     n_obs, n_fut = cfg.max_observed_steps, cfg.future_steps
     obs_list, fut_list, id_list, now_list = [], [], [], []
@@ -137,7 +147,7 @@ def make_windows(
             segments += 1
             grid, rs = resample_track(seg_t, seg_p, cfg.fps, origin)
             n = len(grid)
-            currents = range(cfg.min_observed_steps - 1, n - cfg.min_future_steps, cfg.stride_steps)
+            currents = range(min_obs - 1, n - cfg.min_future_steps, cfg.stride_steps)
             for c in currents:
                 o = np.full((n_obs, 2), np.nan)
                 lo = max(0, c - n_obs + 1)

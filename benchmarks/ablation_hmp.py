@@ -10,6 +10,10 @@ them as CSV::
     NUMBA_NUM_THREADS=1 python benchmarks/ablation_hmp.py --data demo_out/data \\
         --checkpoint demo_out/runs/ours/checkpoints/best.ckpt --out benchmarks/ablation-hmp
 
+T = 48 needs sequences longer than 16 s of future plus the observed history, longer than the
+demo's: simulate a world for it with another seed (all its places are then new to the model,
+and ``--splits ... train`` adds the trained families' ones).
+
 ``--variants`` picks some (default: all of :data:`VARIANTS`); a variant whose settings this
 build does not have is skipped with a message, so the script runs on older checkouts too.
 """
@@ -27,9 +31,9 @@ from typing import Any
 
 import numpy as np
 
-from egonemo.commands.predict import SPLIT_NAMES
 from egonemo.errors import EgonemoError
 from egonemo.model.estimator import MoDEstimator
+from egonemo.predict.baselines import CVMConfig
 from egonemo.predict.evaluate import EvaluationResult, MethodConfig, evaluate
 from egonemo.predict.hmp import HMPConfig
 from egonemo.predict.on_dataset import inside_map, open_split, pool_windows
@@ -51,6 +55,24 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "β 20": {"beta": 20.0},
     "outside crop: query": {"outside_crop": "query"},
     "start: stop-aware": {"start": "stop_aware"},
+    "mean-vector + σ_t 0.5 s": {"observed_speed": "mean_vector", "sigma_t_s": 0.5},
+    "mean-vector + σ_t 1 s": {"observed_speed": "mean_vector", "sigma_t_s": 1.0},
+    "mean-vector + σ_θ 0.4 rad per step": {
+        "observed_speed": "mean_vector",
+        "heading_std_rate_rad_per_s": 0.4 * 3.0,
+    },
+    "mean-vector + outside crop: query": {"observed_speed": "mean_vector", "outside_crop": "query"},
+    "mean-vector + stop-aware, walk prob 0.9": {
+        "observed_speed": "mean_vector",
+        "start": "stop_aware",
+        "start_walk_prob": 0.9,
+    },
+    "mean-vector + stop-aware 0.9 + σ_θ 0.4 rad per step": {
+        "observed_speed": "mean_vector",
+        "start": "stop_aware",
+        "start_walk_prob": 0.9,
+        "heading_std_rate_rad_per_s": 0.4 * 3.0,
+    },
     "mean-vector + map mode": {"observed_speed": "mean_vector", "mode_velocity": "map"},
     "mean-vector + map mode + stop-aware": {
         "observed_speed": "mean_vector",
@@ -59,9 +81,12 @@ VARIANTS: dict[str, dict[str, Any]] = {
     },
 }
 
+#: Split of the world → its title in the table. ``train`` is for a world of another seed than
+#: the model's: its places are new to the model too (and its families trained ones).
 PARTS = {
-    "new places of trained families": "unknown-locations",
-    "places of held-out families": "unknown-families",
+    "test_unknown_locations": "new places of trained families",
+    "test_unknown_families": "places of held-out families",
+    "train": "trained families, a world of another seed",
 }
 
 
@@ -102,6 +127,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, required=True, help="folder for the CSV and table")
     parser.add_argument("--horizons", type=int, nargs="+", default=[12, 24, 48])
     parser.add_argument("--variants", nargs="+", help="names of VARIANTS (default: all)")
+    parser.add_argument(
+        "--splits",
+        nargs="+",
+        default=["test_unknown_locations", "test_unknown_families"],
+        choices=list(PARTS),
+        help="parts of the world to predict on (train: only for a world of another seed)",
+    )
     parser.add_argument("--device", default="cpu")
     args = parser.parse_args(argv)
 
@@ -113,9 +145,10 @@ def main(argv: list[str] | None = None) -> int:
     windows_cfg = WindowConfig(future_steps=max(args.horizons))
     dt_s = 1.0 / windows_cfg.fps
     rows: list[dict[str, Any]] = []
-    for part, split in PARTS.items():
+    for split in args.splits:
+        part = PARTS[split]
         try:
-            sequences = open_split(args.data, SPLIT_NAMES[split])
+            sequences = open_split(args.data, split)
         except EgonemoError as err:
             print(f"skipping {part}: {err}", file=sys.stderr)
             continue
@@ -126,6 +159,10 @@ def main(argv: list[str] | None = None) -> int:
         map_for = functools.lru_cache(maxsize=None)(pooled.map_for)  # one estimate per scan
         cvm = evaluate(windows, map_for, "cvm", args.horizons, dt_s)
         rows.append(row(part, "constant velocity", cvm, cvm))
+        if "observed_speed" in {f.name for f in dataclasses.fields(CVMConfig)}:
+            robust = MethodConfig(cvm=CVMConfig(observed_speed="mean_vector"))
+            cvm_mv = evaluate(windows, map_for, "cvm", args.horizons, dt_s, robust)
+            rows.append(row(part, "constant velocity, mean-vector speed", cvm_mv, cvm))
         for name in names:
             hmp = hmp_config(VARIANTS[name])
             if hmp is None:

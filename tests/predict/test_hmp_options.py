@@ -37,7 +37,7 @@ def test_mean_vector_speed_keeps_a_jittering_stander_nearly_in_place(backend):
     obs = jittering_stander(50)
     drift = {}
     for est in ("step_mean", "mean_vector"):
-        cfg = HMPConfig(observed_speed=est, backend=backend)
+        cfg = HMPConfig(observed_speed=est, start="paper", backend=backend)
         pred = predict_trajectories(nowhere_field(), obs, DT, 12, 1, cfg)  # constant velocity
         drift[est] = np.linalg.norm(pred[:, 0, -1] - obs[:, -1], axis=-1)
         v = observed_velocity(torch.as_tensor(obs), DT, speed_estimate=est).speed_mps.numpy()

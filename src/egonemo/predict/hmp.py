@@ -176,25 +176,28 @@ class HMPConfig:
     backend: Literal["auto", "torch", "numba"] = "auto"
     """Where the per-step arithmetic runs: torch ops on the inputs' device, or one compiled
     numba call per step (CPU only; ~10x fewer dispatches). ``auto``: numba for CPU inputs."""
-    observed_speed: SpeedEstimate = "step_mean"
+    observed_speed: SpeedEstimate = "mean_vector"
     """Speed of ``getObservedVelocity``: ``step_mean``, the weighted mean of the step speeds
-    (the paper's reading; position noise adds to it), or ``mean_vector``, the length of the
-    weighted mean velocity (noise cancels). Used for v_0 and for every re-estimate."""
+    (the paper's reading; position noise adds to it), or ``mean_vector`` (the default, chosen
+    by the ablation of docs/predict.md), the length of the weighted mean velocity (noise
+    cancels). Used for v_0 and for every re-estimate."""
     outside_crop: Literal["fallback", "query"] = "fallback"
     """Where ``field.contains`` is False: apply ``fallback`` (constant velocity by default), or
     ``query`` the map there anyway, as the paper does (its network reads zero-padded features
     outside the crop; what a field answers there is the field's own extension)."""
-    start: Literal["paper", "stop_aware"] = "paper"
-    """``paper``: every rollout starts with v_0 = v_obs. ``stop_aware``: a pedestrian whose
+    start: Literal["paper", "stop_aware"] = "stop_aware"
+    """``paper``: every rollout starts with v_0 = v_obs. ``stop_aware`` (the default, chosen by
+    the ablation of docs/predict.md): a pedestrian whose
     observed mean displacement is below ``stop_speed_mps`` stands still for the whole horizon
     unless the map at its position puts probability ≥ ``start_walk_prob`` on speeds above
     ``stop_speed_mps``; then its rollouts start walking along the map's moving modes."""
     stop_speed_mps: float = 0.1
     """Standing threshold of ``start="stop_aware"``, m/s: on the length of the weighted mean
     observed velocity (3 cm of position noise reads ~0.03 m/s there, a slow walk ~0.5)."""
-    start_walk_prob: float = 0.5
+    start_walk_prob: float = 0.9
     """``start="stop_aware"``: a standing pedestrian starts walking where the map's probability
-    of a speed above ``stop_speed_mps`` is at least this (0.5: the more likely of the two)."""
+    of a speed above ``stop_speed_mps`` is at least this (0.9 measured better than 0.5, which
+    started too many standing people walking: docs/predict.md)."""
 
 
 def reweighted_modes(

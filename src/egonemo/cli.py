@@ -25,6 +25,7 @@ COMMANDS = {
     "predict": "predict trajectories on a map of dynamics and report ADE/FDE",
     "plot": "draw pictures of datasets and results",
     "demo": "run the main job end to end and report what it did",
+    "export": "export a checkpoint as ONNX graphs",
 }
 
 

@@ -1,0 +1,64 @@
+"""``egonemo export``: a checkpoint as ONNX graphs, verified against PyTorch with onnxruntime.
+
+``--out model.onnx`` writes ``model.encoder.onnx`` (scan → BEV features, frequency scores) and
+``model.motion.onnx`` (BEV features, positions → mixture parameters); see :mod:`egonemo.export`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from egonemo.errors import EgonemoError
+
+#: Largest max abs difference between the graphs and PyTorch that the export accepts.
+TOLERANCE = 1e-4
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    parser = sub.add_parser("export", help="export a checkpoint as ONNX graphs")
+    parser.add_argument("--checkpoint", required=True, metavar="C", help="trained checkpoint")
+    parser.add_argument("--format", choices=("onnx",), default="onnx", help="only onnx")
+    parser.add_argument(
+        "--out", required=True, metavar="FILE.onnx", help="base name of the graphs written"
+    )
+    parser.add_argument(
+        "--no-latency", action="store_true", help="skip timing onnxruntime against PyTorch"
+    )
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        import onnx  # noqa: F401
+        import onnxruntime  # type: ignore[import-untyped]  # noqa: F401
+    except ImportError as err:
+        raise EgonemoError(
+            f"egonemo export needs onnx and onnxruntime ({err.name} is missing): "
+            "pip install 'egonemo[export]'"
+        ) from err
+    from egonemo.export import export_onnx, measure_latency, verify_export
+    from egonemo.model.estimator import MoDEstimator
+
+    checkpoint = Path(args.checkpoint)
+    if not checkpoint.exists():
+        raise EgonemoError(f"checkpoint {checkpoint} does not exist")
+    model = MoDEstimator.from_checkpoint(checkpoint, device="cpu").model
+    paths = export_onnx(model, args.out)
+    print(f"wrote {paths.encoder} and {paths.motion}")
+    check = verify_export(model, paths)
+    print(
+        f"max abs difference to PyTorch (onnxruntime, random scans): bev {check.bev:.2e}, "
+        f"frequency {check.frequency:.2e}, motion {check.motion:.2e}"
+    )
+    if check.max > TOLERANCE:
+        raise EgonemoError(
+            f"the ONNX graphs differ from PyTorch by {check.max:.2e} (> {TOLERANCE:g})"
+        )
+    if not args.no_latency:
+        lat = measure_latency(model, paths)
+        print(
+            f"latency, one scan + 100 queries (median): PyTorch {1e3 * lat.torch_s:.1f} ms, "
+            f"onnxruntime {1e3 * lat.onnxruntime_s:.1f} ms"
+        )
+    return 0

@@ -180,6 +180,28 @@ def check_number(
     raise ConfigError(f"{key}={value!r}: expected {kind}{bounds}")
 
 
+def differing_keys(a: Mapping[str, Any], b: Mapping[str, Any], prefix: str = "") -> list[str]:
+    """Dotted keys whose values differ between two nested mappings (a missing key differs),
+    e.g. of two configs' :func:`config_to_dict`."""
+    keys = []
+    for key in [*a, *(k for k in b if k not in a)]:
+        va, vb = a.get(key), b.get(key)
+        if isinstance(va, Mapping) and isinstance(vb, Mapping):
+            keys += differing_keys(va, vb, f"{prefix}{key}.")
+        elif va != vb:
+            keys.append(f"{prefix}{key}")
+    return keys
+
+
+def lookup_dotted(data: Mapping[str, Any], dotted: str) -> Any:
+    """The value at a dotted key (``crowd.max_walkers``) of nested mappings, None if absent."""
+    for part in dotted.split("."):
+        if not isinstance(data, Mapping):
+            return None
+        data = data.get(part)  # type: ignore[assignment]
+    return data
+
+
 def check_numbers(
     key: str, values: Sequence[float], *, non_empty: bool = False, **bounds: float
 ) -> None:

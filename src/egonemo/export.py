@@ -206,27 +206,16 @@ def _export(
             "ignore", "You are using the legacy TorchScript", DeprecationWarning
         )
         warnings.filterwarnings("ignore", "The feature will be removed", DeprecationWarning)
-        _torchscript_export(module, args, path, inputs, outputs, dynamic_axes)
-
-
-def _torchscript_export(
-    module: nn.Module,
-    args: tuple[Tensor, ...],
-    path: Path,
-    inputs: list[str],
-    outputs: list[str] | tuple[str, ...],
-    dynamic_axes: dict[str, dict[int, str]],
-) -> None:
-    torch.onnx.export(
-        module,
-        args,
-        str(path),
-        input_names=inputs,
-        output_names=list(outputs),
-        dynamic_axes=dynamic_axes,
-        opset_version=OPSET,
-        dynamo=False,
-    )
+        torch.onnx.export(
+            module,
+            args,
+            str(path),
+            input_names=inputs,
+            output_names=list(outputs),
+            dynamic_axes=dynamic_axes,
+            opset_version=OPSET,
+            dynamo=False,
+        )
 
 
 class Verification(NamedTuple):

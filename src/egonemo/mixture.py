@@ -404,6 +404,12 @@ class SWGMM:
     def to(
         self, device: torch.device | str | None = None, dtype: torch.dtype | None = None
     ) -> SWGMM:
+        """The mixtures on ``device`` in ``dtype`` (itself when they are there already, so a
+        rollout step can call it at no cost)."""
+        ref = self.log_weights
+        same_device = device is None or ref.device == torch.device(device)
+        if same_device and (dtype is None or ref.dtype == dtype):
+            return self
         return self._map(lambda t: t.to(device=device, dtype=dtype))
 
     def detach(self) -> SWGMM:

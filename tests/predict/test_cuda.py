@@ -15,10 +15,8 @@ import numpy as np
 import pytest
 import torch
 
-import egonemo
 from egonemo import cli
-from egonemo.model.estimator import MoDEstimator, save_checkpoint
-from egonemo.model.network import EgoNeMo
+from egonemo.model.estimator import MoDEstimator
 from egonemo.predict import GridField, HMPConfig, predict_trajectories
 from egonemo.predict.baselines import (
     CliffLHMPConfig,
@@ -26,8 +24,6 @@ from egonemo.predict.baselines import (
     cliff_lhmp_rollouts,
     constant_velocity,
 )
-from egonemo.sim.world import SimulateConfig, simulate_dataset
-from tests.train.test_train import TINY
 
 from .helpers import DT, diag_mixture, straight_walker
 
@@ -94,32 +90,6 @@ def test_constant_velocity_and_hmp_on_cuda_equal_the_cpu() -> None:
         np.testing.assert_allclose(on_gpu.cpu().numpy(), cpu.numpy(), atol=1e-6)
     mixed = predict_trajectories(_field(CUDA), obs, DT, 8, 2)  # CUDA map, CPU tracks
     np.testing.assert_allclose(mixed.numpy(), cpu.numpy(), atol=1e-6)
-
-
-@pytest.fixture(scope="module")
-def world(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("world")
-    cfg = egonemo.load_config(
-        SimulateConfig,
-        overrides=[
-            f"out={out}", "locations=2", "sequences_per_location=1", "duration_s=10.0",
-            "families=[corridor, plaza]", "lidar.azimuth_step_deg=1.0", "crowd.max_walkers=10",
-        ],
-    )  # fmt: skip
-    simulate_dataset(cfg)
-    return out
-
-
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from egonemo.config import load_config
-    from egonemo.train.run import TrainConfig
-
-    cfg = load_config(TrainConfig, overrides=TINY).experiment
-    path = tmp_path_factory.mktemp("ckpt") / "tiny.pt"
-    torch.manual_seed(0)
-    save_checkpoint(path, EgoNeMo(cfg.model), cfg, seed=0, step=0)
-    return path
 
 
 def test_predict_command_with_a_checkpoint_on_cuda(

@@ -14,8 +14,6 @@ from egonemo import cli
 from egonemo.data.sequence import Boxes, Scan
 from egonemo.data.sequence import Sequence as DataSequence
 from egonemo.mixture import SWGMM
-from egonemo.model.estimator import save_checkpoint
-from egonemo.model.network import EgoNeMo
 from egonemo.predict.evaluate import WindowMap, evaluate
 from egonemo.predict.on_dataset import (
     SequenceMaps,
@@ -26,35 +24,8 @@ from egonemo.predict.on_dataset import (
 )
 from egonemo.predict.tracks import WindowConfig
 from egonemo.reference import ConstantField
-from egonemo.sim.world import SimulateConfig, simulate_dataset
-from tests.train.test_train import TINY
 
 WINDOWS = WindowConfig(future_steps=6, stride_steps=3)
-
-
-@pytest.fixture(scope="module")
-def world(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("world")
-    cfg = egonemo.load_config(
-        SimulateConfig,
-        overrides=[
-            f"out={out}", "locations=2", "sequences_per_location=1", "duration_s=10.0",
-            "families=[corridor, plaza]", "lidar.azimuth_step_deg=1.0", "crowd.max_walkers=10",
-        ],
-    )  # fmt: skip
-    simulate_dataset(cfg)
-    return out
-
-
-@pytest.fixture(scope="module")
-def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from egonemo.config import load_config
-    from egonemo.train.run import TrainConfig
-
-    cfg = load_config(TrainConfig, overrides=TINY).experiment
-    path = tmp_path_factory.mktemp("ckpt") / "tiny.pt"
-    save_checkpoint(path, EgoNeMo(cfg.model), cfg, seed=0, step=0)
-    return path
 
 
 def test_maps_come_from_the_nearest_scan(world: Path) -> None:

@@ -217,24 +217,25 @@ def file_stamps(paths: list[Path]) -> dict[str, list[int] | None]:
 
 def read_manifest(cache: Path) -> dict[str, ManifestEntry]:
     """Entries of ``cache/manifest.json`` by sequence key (empty when there is none)."""
+    return load_manifest(cache)[0]
+
+
+def load_manifest(cache: Path) -> tuple[dict[str, ManifestEntry], str | None]:
+    """The manifest's entries by sequence key, and the dataset folder (absolute) the cache was
+    made from (None when it does not say); empty and None when there is no manifest."""
     raw = _read_manifest_json(Path(cache))
     if raw is None:
-        return {}
+        return {}, None
     path = Path(cache) / MANIFEST_NAME
     try:
-        return {
+        entries = {
             key: ManifestEntry(**{**entry, "warnings": tuple(entry.get("warnings", ()))})
             for key, entry in raw["sequences"].items()
         }
     except (KeyError, TypeError, AttributeError) as err:
         raise DataError(f"cache manifest {path} is damaged ({err}); delete it to rebuild") from err
-
-
-def manifest_source(cache: Path) -> str | None:
-    """The dataset folder (absolute) a cache was made from, None when it does not say."""
-    raw = _read_manifest_json(Path(cache))
-    source = None if raw is None else raw.get("data")
-    return source if isinstance(source, str) else None
+    source = raw.get("data")
+    return entries, source if isinstance(source, str) else None
 
 
 def _read_manifest_json(cache: Path) -> dict[str, Any] | None:

@@ -43,6 +43,15 @@ _MAX_FOOTPRINT_CELLS = 1_000_000
 """Most cells one box's footprint may cover."""
 
 
+def left_out_boxes_warning(source: str, count: int, first: str) -> str:
+    """The readers' warning for boxes :func:`implausible_boxes` left out of ``source``."""
+    return (
+        f"labels {source}: left out {count} pedestrian boxes farther than "
+        f"{MAX_BOX_RANGE_M:g} m from the sensor or larger than {MAX_BOX_EXTENT_M:g} m "
+        f"(first: {first})"
+    )
+
+
 def implausible_boxes(
     centre_base_xy: np.ndarray, length_m: np.ndarray, width_m: np.ndarray
 ) -> np.ndarray:

@@ -30,7 +30,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import yaml
 
-from egonemo.data.frequency import MAX_BOX_EXTENT_M, MAX_BOX_RANGE_M, implausible_boxes
+from egonemo.data.frequency import implausible_boxes, left_out_boxes_warning
 from egonemo.data.motion import MotionConfig
 from egonemo.data.odometry import (
     DEFAULT_ODOMETRY_TOPIC,
@@ -438,11 +438,12 @@ class JrdbSequence(Sequence):
         far = implausible_boxes(raw.box[:, :2], raw.box[:, 3], raw.box[:, 4])
         if far.any():
             first = int(np.flatnonzero(far)[0])
+            box = ", ".join(f"{v:.6g}" for v in raw.box[first, [0, 1, 3, 4]])
+            where = f"frame {int(raw.frame_id[first])}, pedestrian:{int(raw.track_id[first])}"
             self.warnings.append(
-                f"labels {self.labels_file}: left out {int(far.sum())} pedestrian boxes farther "
-                f"than {MAX_BOX_RANGE_M:g} m from the sensor or larger than {MAX_BOX_EXTENT_M:g} m"
-                f" (first: frame {int(raw.frame_id[first])}, pedestrian:{int(raw.track_id[first])}"
-                f", cx, cy, l, w = {', '.join(f'{v:.6g}' for v in raw.box[first, [0, 1, 3, 4]])})"
+                left_out_boxes_warning(
+                    str(self.labels_file), int(far.sum()), f"{where}, cx, cy, l, w = {box}"
+                )
             )
             raw = RawLabels(raw.frame_id[~far], raw.track_id[~far], raw.box[~far])
         if len(raw.frame_id) == 0:

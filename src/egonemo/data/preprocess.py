@@ -27,8 +27,7 @@ from egonemo.data.cache import (
     ManifestEntry,
     cache_lock,
     file_stamps,
-    manifest_source,
-    read_manifest,
+    load_manifest,
     shard_problem,
     write_manifest,
     write_shard,
@@ -241,14 +240,13 @@ def _preprocess(
             f"no sequences under {data_dir}: expected JRDB split roots (train_dataset_with_"
             f"activity/, test_dataset_without_labels/, ...) or SiT <Place>/<Place>_<n>/velo"
         )
-    made_from = manifest_source(out)
+    entries, made_from = load_manifest(out)
     if made_from is not None and made_from != str(data_dir) and not force:
         raise DataError(
             f"cache {out} was made from {made_from}, not {data_dir}; use another --out, or "
             f"--force to replace it (its shards are deleted)"
         )
     h = cfg.output_hash()
-    entries = read_manifest(out)
     if made_from is not None and made_from != str(data_dir):  # forced: start afresh
         for stale in entries.values():
             if stale.shard:

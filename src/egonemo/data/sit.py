@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from egonemo.data.frequency import MAX_BOX_EXTENT_M, MAX_BOX_RANGE_M, implausible_boxes
+from egonemo.data.frequency import implausible_boxes, left_out_boxes_warning
 from egonemo.data.motion import MotionConfig
 from egonemo.data.pcd import read_pcd
 from egonemo.data.sequence import Boxes, Scan, Sequence
@@ -209,10 +209,9 @@ class SitSequence(Sequence):
         far = implausible_boxes(base_xy, table[:, 5], table[:, 6])
         if far.any():
             first = int(np.flatnonzero(far)[0])
+            where = f"frame {int(frames[first])}, track {int(table[first, 1])}"
             self.warnings.append(
-                f"labels of {self.scene_dir}: left out {int(far.sum())} pedestrian boxes farther "
-                f"than {MAX_BOX_RANGE_M:g} m from the sensor or larger than {MAX_BOX_EXTENT_M:g} m"
-                f" (first: frame {int(frames[first])}, track {int(table[first, 1])})"
+                left_out_boxes_warning(f"of {self.scene_dir}", int(far.sum()), where)
             )
         return np.asarray(table[~far])
 

@@ -81,6 +81,32 @@ def field_support(field: MoDField, xy: Tensor) -> Tensor:
     return torch.as_tensor(np.asarray(inside, dtype=bool), device=xy.device)
 
 
+def f64(t: Tensor) -> np.ndarray:
+    """A tensor as a contiguous float64 array on the CPU (what the numba kernels take)."""
+    return np.ascontiguousarray(t.detach().cpu().numpy(), dtype=np.float64)
+
+
+def mixture_arrays(
+    field: MoDField, xy: np.ndarray, dtype: torch.dtype, query_outside: bool = False
+) -> tuple[np.ndarray, ...]:
+    """The map's mixtures at ``xy (B, 2)`` as float64 arrays for a numba step:
+    ``(log_weights, mean_speed, mean_heading, std_speed, std_heading, rho)``, each ``(B, K)``,
+    and the support ``(B,)`` (all True with ``query_outside``). Uses the field's
+    ``query_arrays`` fast path when it has one (see ``LidarMoDField``)."""
+    fast = getattr(field, "query_arrays", None)
+    params = fast(xy) if fast is not None else None
+    if params is not None:
+        support = np.ones(len(xy), dtype=bool) if query_outside else field.contains(xy)
+        return (*params, np.asarray(support, dtype=bool))
+    query_xy = torch.as_tensor(xy.copy(), dtype=dtype)
+    mix = field.query(query_xy)
+    support = (
+        np.ones(len(xy), dtype=bool) if query_outside else field_support(field, query_xy).numpy()
+    )
+    fields = (mix.log_weights, mix.mean_speed, mix.mean_heading, mix.std_speed)
+    return (*(f64(p) for p in (*fields, mix.std_heading, mix.rho)), support)
+
+
 def to_output(result: Tensor, like: npt.ArrayLike | Tensor) -> np.ndarray | Tensor:
     """A tensor when the input was a tensor, else a float64 numpy array."""
     if isinstance(like, Tensor):

@@ -60,7 +60,9 @@ from egonemo.predict._rollout import (
     Rollouts,
     as_observed,
     check_common,
+    f64,
     field_support,
+    mixture_arrays,
     step_count,
     to_output,
 )
@@ -269,26 +271,15 @@ def _cliff_numba(
 
     device, dtype = pos.device, pos.dtype
     num_roll, horizon = pos.shape[0], draws.uniform.shape[0]
-    xy_np, speed_np, heading_np = _f64(pos), _f64(speed), _f64(heading)
+    xy_np, speed_np, heading_np = f64(pos), f64(speed), f64(heading)
     obs_speed = speed_np.copy()
-    uniform, normal = _f64(draws.uniform), _f64(draws.normal)
+    uniform, normal = f64(draws.uniform), f64(draws.normal)
     out_xy = np.empty((num_roll, horizon, 2))
     out_speed = np.empty((num_roll, horizon))
     out_heading = np.empty((num_roll, horizon))
     out_fallback = np.empty((num_roll, horizon), dtype=bool)
-    fast = getattr(field, "query_arrays", None)  # optional fast path (see LidarMoDField)
     for t in range(horizon):
-        params = fast(xy_np) if fast is not None else None
-        if params is not None:
-            support = np.asarray(field.contains(xy_np), dtype=bool)
-            log_w, _, mean_a, _, std_a, rho = params
-        else:
-            query_xy = torch.as_tensor(xy_np.copy(), dtype=dtype)
-            mix = field.query(query_xy)
-            support = field_support(field, query_xy).numpy()
-            log_w, mean_a, std_a, rho = (
-                _f64(p) for p in (mix.log_weights, mix.mean_heading, mix.std_heading, mix.rho)
-            )
+        log_w, _, mean_a, _, std_a, rho, support = mixture_arrays(field, xy_np, dtype)
         cliff_step(
             t,
             np.exp(log_w),
@@ -316,10 +307,6 @@ def _cliff_numba(
         torch.from_numpy(out_heading).to(device=device, dtype=dtype),
         torch.from_numpy(out_fallback).to(device=device),
     )
-
-
-def _f64(t: Tensor) -> np.ndarray:
-    return np.ascontiguousarray(t.detach().cpu().numpy(), dtype=np.float64)
 
 
 @overload

@@ -124,7 +124,9 @@ from egonemo.predict._rollout import (
     Rollouts,
     as_observed,
     check_common,
+    f64,
     field_support,
+    mixture_arrays,
     step_count,
     to_output,
 )
@@ -370,12 +372,12 @@ def _rollout_numba(
     num_roll = num_ped * k
     avg = start.avg
     v_obs = avg.estimate(cfg.no_history_speed_mps, cfg.observed_speed)
-    speed, heading = _f64(v_obs.speed_mps), _f64(v_obs.heading_rad)
+    speed, heading = f64(v_obs.speed_mps), f64(v_obs.heading_rad)
     obs_speed, obs_heading = speed.copy(), heading.copy()
-    sums = np.column_stack([_f64(avg.weight), _f64(avg.speed_sum), _f64(avg.velocity_sum)])
-    pos = _f64(obs[:, -1].repeat_interleave(k, 0))
+    sums = np.column_stack([f64(avg.weight), f64(avg.speed_sum), f64(avg.velocity_sum)])
+    pos = f64(obs[:, -1].repeat_interleave(k, 0))
     pos += dt_s * speed[:, None] * np.column_stack([np.cos(heading), np.sin(heading)])
-    mode_v = _f64(start.mode_v)
+    mode_v = f64(start.mode_v)
     assigned = start.assigned.cpu().numpy().copy()
     rank = np.tile(np.arange(k), num_ped)
     query_outside = cfg.outside_crop == "query"
@@ -383,35 +385,10 @@ def _rollout_numba(
     out_speed = np.empty((num_roll, horizon))
     out_heading = np.empty((num_roll, horizon))
     out_fallback = np.empty((num_roll, horizon), dtype=bool)
-    fast = getattr(field, "query_arrays", None)  # optional fast path (see LidarMoDField)
     for t in range(horizon):
-        params = fast(pos) if fast is not None else None
-        if params is not None:
-            support = (
-                np.ones(num_roll, dtype=bool)
-                if query_outside
-                else np.asarray(field.contains(pos), dtype=bool)
-            )
-        else:
-            query_xy = torch.as_tensor(pos.copy(), dtype=obs.dtype)
-            prior = field.query(query_xy)
-            support = (
-                np.ones(num_roll, dtype=bool)
-                if query_outside
-                else field_support(field, query_xy).numpy()
-            )
-            params = tuple(
-                _f64(p)
-                for p in (
-                    prior.log_weights,
-                    prior.mean_speed,
-                    prior.mean_heading,
-                    prior.std_speed,
-                    prior.std_heading,
-                    prior.rho,
-                )
-            )
-        log_w, mean_s, mean_a, std_s, std_a, rho = params
+        log_w, mean_s, mean_a, std_s, std_a, rho, support = mixture_arrays(
+            field, pos, obs.dtype, query_outside
+        )
         hmp_step(
             t,
             log_w,
@@ -453,10 +430,6 @@ def _rollout_numba(
         torch.from_numpy(out_heading).to(obs.dtype),
         torch.from_numpy(out_fallback),
     )
-
-
-def _f64(t: Tensor) -> np.ndarray:
-    return np.ascontiguousarray(t.detach().cpu().numpy(), dtype=np.float64)
 
 
 def _rollout_torch(

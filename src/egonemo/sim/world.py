@@ -26,7 +26,9 @@ from egonemo.config import (
     atomic_write_text,
     config_hash,
     config_to_dict,
+    differing_keys,
     load_config,
+    lookup_dotted,
     save_config,
 )
 from egonemo.errors import EgonemoError
@@ -506,14 +508,9 @@ def _claim_world_folder(cfg: SimulateConfig, force: bool) -> None:
 
 def _differences(a: SimulateConfig, b: SimulateConfig, limit: int = 4) -> str:
     """The keys whose values differ, dotted (``crowd.max_walkers``), at most ``limit``."""
-
-    def flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-        items: dict[str, Any] = {}
-        for k, v in d.items():
-            items.update(flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {prefix + k: v})
-        return items
-
-    fa, fb = flat(config_to_dict(a)), flat(config_to_dict(b))
-    keys = sorted(k for k in fa.keys() | fb.keys() if fa.get(k) != fb.get(k))
-    shown = ", ".join(f"{k}: {fa.get(k)!r} there, {fb.get(k)!r} here" for k in keys[:limit])
+    da, db = config_to_dict(a), config_to_dict(b)
+    keys = differing_keys(da, db)
+    shown = ", ".join(
+        f"{k}: {lookup_dotted(da, k)!r} there, {lookup_dotted(db, k)!r} here" for k in keys[:limit]
+    )
     return shown + (f" and {len(keys) - limit} more" if len(keys) > limit else "")

@@ -35,7 +35,9 @@ from egonemo.config import (
     atomic_write_bytes,
     check_number,
     config_to_dict,
+    differing_keys,
     load_config,
+    lookup_dotted,
     save_config,
 )
 from egonemo.datasets import ensure_cache
@@ -216,28 +218,8 @@ def resume_conflicts(saved: TrainConfig, given: TrainConfig) -> list[str]:
     for key in differing_keys(old, new):
         if key in RESUMABLE or (key == "run.data" and _same_path(saved.run.data, given.run.data)):
             continue
-        problems.append(_change(key, _lookup(old, key), _lookup(new, key)))
+        problems.append(_change(key, lookup_dotted(old, key), lookup_dotted(new, key)))
     return problems
-
-
-def differing_keys(a: Mapping[str, Any], b: Mapping[str, Any], prefix: str = "") -> list[str]:
-    """Dotted keys whose values differ between two nested mappings (a missing key differs)."""
-    keys = []
-    for key in [*a, *(k for k in b if k not in a)]:
-        va, vb = a.get(key), b.get(key)
-        if isinstance(va, Mapping) and isinstance(vb, Mapping):
-            keys += differing_keys(va, vb, f"{prefix}{key}.")
-        elif va != vb:
-            keys.append(f"{prefix}{key}")
-    return keys
-
-
-def _lookup(data: Mapping[str, Any], dotted: str) -> Any:
-    for part in dotted.split("."):
-        if not isinstance(data, Mapping):
-            return None
-        data = data.get(part)  # type: ignore[assignment]
-    return data
 
 
 def _change(
@@ -406,7 +388,7 @@ def _check_checkpoint(
     if changed:
         where = ("in the checkpoint", f"in {CONFIG_NAME}")
         details = [
-            _change(f"experiment.{k}", _lookup(trained, k), _lookup(config, k), where)
+            _change(f"experiment.{k}", lookup_dotted(trained, k), lookup_dotted(config, k), where)
             for k in changed
         ]
         raise EgonemoError(

@@ -13,7 +13,8 @@ from collections.abc import Sequence
 
 from egonemo.errors import EgonemoError
 
-#: Subcommands: module under ``egonemo.commands`` → one-line help, in the order of ``--help``.
+#: Subcommands: name → one-line help, in the order of ``--help``; a command's module under
+#: ``egonemo.commands`` is its name with ``_`` for ``-``.
 #: Only the invoked command's module is imported, so ``egonemo --help`` stays fast.
 COMMANDS = {
     "info": "show versions, devices and data/cache folders",
@@ -26,6 +27,8 @@ COMMANDS = {
     "plot": "draw pictures of datasets and results",
     "demo": "run the main job end to end and report what it did",
     "export": "export a checkpoint as ONNX graphs",
+    "build-cliff": "build a CLiFF-map (CSV) from the tracks of dataset sequences",
+    "benchmark": "the paper's tables: EgoNeMo against NeMo-map, CLiFF-map and BFF",
 }
 
 
@@ -41,7 +44,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, help_text in COMMANDS.items():
         if command is None or name == command:
-            importlib.import_module(f"egonemo.commands.{name}").register(sub)
+            module = name.replace("-", "_")
+            importlib.import_module(f"egonemo.commands.{module}").register(sub)
         else:
             sub.add_parser(name, help=help_text, add_help=False)
     return parser

@@ -111,8 +111,10 @@ def save_config(cfg: Any, path: str | os.PathLike[str]) -> None:
 
 
 def config_hash(cfg: Any) -> str:
-    """Short stable hash of a config's values (for caches and checkpoints)."""
-    text = yaml.safe_dump(config_to_dict(cfg), sort_keys=True)
+    """Short stable hash of a config's values (for caches and checkpoints); a plain dict of
+    such values (:func:`config_to_dict`) hashes the same as its config."""
+    data = cfg if isinstance(cfg, dict) else config_to_dict(cfg)
+    text = yaml.safe_dump(data, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

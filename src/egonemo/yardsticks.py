@@ -26,7 +26,7 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
-from egonemo.field import mixture_log_prob
+from egonemo.field import MoDField, mixture_log_prob
 from egonemo.geometry import wrap_angle
 from egonemo.mixture import SWGMM, check_query_shapes
 
@@ -299,7 +299,7 @@ def fit_cell_map(
 class BaseFrameView:
     """A field of the world frame seen from a scan's base frame (positions and headings)."""
 
-    def __init__(self, world_field: CellMap | SpeedFloor, world_T_base: np.ndarray) -> None:
+    def __init__(self, world_field: MoDField, world_T_base: np.ndarray) -> None:
         self.world_field = world_field
         self.world_T_base = np.asarray(world_T_base, dtype=float)
         self.yaw_rad = math.atan2(self.world_T_base[1, 0], self.world_T_base[0, 0])

@@ -135,3 +135,25 @@ def test_missing_labels_file_warns_with_its_name(tmp_path: Path) -> None:
     summary = preprocess(tmp_path / "data", tmp_path / "cache", PreprocessConfig(), progress=False)
     assert summary.num_records == 4 and summary.num_samples == 0
     assert any(f"labels_3d/{fx.name}.json missing" in w for w in summary.warnings)
+
+
+def test_first_part_of_each_sequence(tmp_path: Path) -> None:
+    """``source.duration_fraction``: the reduced-data table's "first half" of a sequence."""
+    from egonemo.data.preprocess import SourceConfig
+    from egonemo.data.sequence import FirstPart
+
+    _dataset(tmp_path / "data")
+    seq = load_sequence(tmp_path / "data", "seq-a")
+    half = FirstPart(seq, 0.5)  # scans at frames 0, 20, 40, 60 of 61 at 15 Hz: cut at frame 30
+    assert half.frame_ids.tolist() == [0, 20]
+    assert half.cut_s == pytest.approx(seq.timestamps_s[0] + 2.0)
+    assert half.boxes().t_s.max() <= half.cut_s + 1e-9 < seq.boxes().t_s.max()
+    assert half.motion_samples()["t_s"].max() <= half.cut_s + 1e-9
+    np.testing.assert_array_equal(half.scan(1), seq.scan(1))
+
+    cfg = PreprocessConfig(source=SourceConfig(duration_fraction=0.5))
+    summary = preprocess(tmp_path / "data", tmp_path / "cache", cfg, progress=False)
+    assert summary.num_records == 2
+    assert cfg.output_hash() != PreprocessConfig().output_hash()
+    with pytest.raises(ValueError, match="duration_fraction"):
+        SourceConfig(duration_fraction=0.0)

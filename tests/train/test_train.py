@@ -365,3 +365,24 @@ def test_heading_std_where_the_flow_is_aligned() -> None:
     total = summarize("floor", "x", [score, sparse])
     assert total.num_aligned == 5
     assert total.heading_std_aligned_deg == pytest.approx(360 / math.sqrt(12))
+
+
+def test_train_sequences_choose_the_training_set(dataset: Path, tmp_path: Path) -> None:
+    """``data.train_sequences``: the reduced-data table's "fewer locations"."""
+    from egonemo.config import load_config
+    from egonemo.datasets import ensure_cache
+    from egonemo.errors import DataError
+    from egonemo.train.data import build_loaders
+    from egonemo.train.run import TrainConfig
+
+    cache = ensure_cache(dataset, tmp_path / "cache", progress=False)
+
+    def loaders(names: str) -> list[str]:
+        overrides = [*TINY, f"experiment.data.train_sequences=[{names}]"]
+        cfg = load_config(TrainConfig, overrides=overrides).experiment
+        out = build_loaders(cache, cfg, num_val_sequences=0, limit_scans=None, workers=0)
+        return sorted(s.rsplit("/", 1)[-1] for s in out.train_sequences)
+
+    assert loaders("seq-a_0, seq-c_0") == ["seq-a_0", "seq-c_0"]
+    with pytest.raises(DataError, match="seq-x_0"):
+        loaders("seq-a_0, seq-x_0")

@@ -22,7 +22,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from egonemo.config import config_hash, config_to_dict
+from egonemo.config import check_number, config_hash, config_to_dict
 from egonemo.data.cache import (
     ManifestEntry,
     cache_lock,
@@ -36,7 +36,7 @@ from egonemo.data.jrdb import JrdbSequence, sequence_names, split_roots
 from egonemo.data.motion import MotionConfig
 from egonemo.data.odometry import DEFAULT_ODOMETRY_TOPIC
 from egonemo.data.records import RecordConfig, build_scan_records
-from egonemo.data.sequence import Sequence
+from egonemo.data.sequence import FirstPart, Sequence
 from egonemo.data.sit import DEFAULT_FRAME_INTERVAL_S, SitSequence, find_scene, sit_scene_names
 from egonemo.data.splits import dataset_splits, jrdb_split, sit_split
 from egonemo.errors import DataError
@@ -62,10 +62,14 @@ class SourceConfig:
     """Seconds between SiT frames (unresolved: 0.2 s in a public converter; check your data)."""
     sequences: tuple[str, ...] = ()
     """Only these sequence names (empty: all found)."""
+    duration_fraction: float = 1.0
+    """Read only the first fraction of each sequence's time span (scans and boxes): 0.5 is the
+    paper's reduced-data "shorter durations" (the first half of each sequence)."""
 
     def __post_init__(self) -> None:
         if self.format not in ("auto", "jrdb", "sit"):
             raise ValueError(f"format must be auto, jrdb or sit, not {self.format!r}")
+        check_number("source.duration_fraction", self.duration_fraction, above=0.0, at_most=1.0)
 
 
 @dataclass(frozen=True)
@@ -80,10 +84,16 @@ class PreprocessConfig:
     """Scan records: crop, maps, scan spacing."""
 
     def output_hash(self) -> str:
-        """Hash of what shapes the cached records (the sequence filter does not)."""
-        return config_hash(
+        """Hash of what shapes the cached records (the sequence filter does not).
+
+        ``source.duration_fraction`` enters only when it cuts (< 1), so caches made before it
+        existed stay current."""
+        data = config_to_dict(
             dataclasses.replace(self, source=dataclasses.replace(self.source, sequences=()))
         )
+        if self.source.duration_fraction == 1.0:
+            del data["source"]["duration_fraction"]
+        return config_hash(data)
 
 
 @dataclass(frozen=True)
@@ -114,11 +124,16 @@ class SequenceTask:
         ]
 
     def open(self, cfg: PreprocessConfig) -> Sequence:
+        seq: Sequence
         if self.dataset == "sit":
-            return SitSequence(self.root, cfg.source.sit_frame_interval_s, cfg.motion)
-        return JrdbSequence(
-            self.root, self.name, odometry_topic=cfg.source.odometry_topic, motion=cfg.motion
-        )
+            seq = SitSequence(self.root, cfg.source.sit_frame_interval_s, cfg.motion)
+        else:
+            seq = JrdbSequence(
+                self.root, self.name, odometry_topic=cfg.source.odometry_topic, motion=cfg.motion
+            )
+        if cfg.source.duration_fraction < 1.0:
+            return FirstPart(seq, cfg.source.duration_fraction)
+        return seq
 
 
 @dataclass

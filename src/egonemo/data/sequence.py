@@ -6,6 +6,7 @@ downstream (motion samples, scan records, the cache) sees this interface.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import NamedTuple
@@ -101,3 +102,37 @@ class Sequence(ABC):
             self._samples = result.samples
             self.num_single_frame_tracks = result.num_single_frame_tracks
         return self._samples
+
+
+class FirstPart(Sequence):
+    """The first ``fraction`` of a sequence's time span: its scans and boxes up to the cut.
+
+    The paper's reduced-data experiment ("shorter durations") trains on the first half of each
+    training sequence; a preprocess with ``source.duration_fraction=0.5`` reads every sequence
+    through this view, so the records' targets hold only the motion seen before the cut.
+    """
+
+    def __init__(self, seq: Sequence, fraction: float) -> None:
+        if not 0.0 < fraction <= 1.0:
+            raise ValueError(f"fraction must be in (0, 1], got {fraction}")
+        super().__init__(seq.motion_config)
+        self._seq = seq
+        self.name, self.dataset, self.warnings = seq.name, seq.dataset, seq.warnings
+        t = seq.timestamps_s
+        self.cut_s = float(t[0] + fraction * (t[-1] - t[0])) if len(t) else math.inf
+        """Scans and boxes at or before this time are kept."""
+        self._index = np.flatnonzero(t <= self.cut_s + 1e-9)
+        self.frame_ids = seq.frame_ids[self._index]
+        self.timestamps_s = t[self._index]
+        self.world_T_base = seq.world_T_base[self._index]
+
+    def read_scan(self, i: int) -> Scan:
+        return self._seq.read_scan(int(self._index[i]))
+
+    def boxes(self) -> Boxes:
+        b = self._seq.boxes()
+        keep = b.t_s <= self.cut_s + 1e-9
+        return Boxes(*(np.asarray(a)[keep] for a in b))
+
+    def source_files(self) -> list[Path]:
+        return self._seq.source_files()

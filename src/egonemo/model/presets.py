@@ -256,6 +256,9 @@ class DataConfig:
     """Use every n-th LiDAR frame of a sequence as a training scan."""
     random_azimuth_rotation: bool = True
     """Rotate each training scan and its targets by a random yaw about the sensor."""
+    train_sequences: tuple[str, ...] = ()
+    """Train only on these sequences of the cache's train split (empty: on all of them); the
+    paper's reduced-data "fewer locations" trains on the known test set's places only."""
 
     def __post_init__(self) -> None:
         check_number("data.frame_stride", self.frame_stride, at_least=1)

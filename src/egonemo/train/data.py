@@ -89,6 +89,17 @@ def build_loaders(
     )
     if not sequences:
         raise DataError(f"{cache_dir}: the cache has no training scans (split 'train')")
+    if config.data.train_sequences:  # names, or cache keys (``<split root>/<name>``)
+        wanted = set(config.data.train_sequences)
+        chosen = [k for k in sequences if k in wanted or k.rsplit("/", 1)[-1] in wanted]
+        found = set(chosen) | {k.rsplit("/", 1)[-1] for k in chosen}
+        missing = sorted(wanted - found)
+        if missing:
+            raise DataError(
+                f"{cache_dir}: data.train_sequences names {', '.join(missing)}, which the "
+                "cache's train split lacks (or holds no scans of)"
+            )
+        sequences = chosen
     train_seqs, val_seqs = split_sequences(sequences, num_val_sequences, config.seed)
     train_cfg = DatasetConfig(
         splits=("train",),

@@ -334,16 +334,32 @@ def fit_floor(records: list[ScanRecord], min_speed_mps: float = 0.0) -> SpeedFlo
     return SpeedFloor.fit(speed)
 
 
+def shares_world_frame(cache: str | Path) -> bool:
+    """Whether the sequences of one place share a world frame: true for a synthetic world
+    (its dataset folder has ``splits.yaml``), false for real recordings, whose odometry
+    starts anew in every sequence."""
+    from egonemo.data.cache import load_manifest
+    from egonemo.data.splits import SPLITS_FILE
+
+    _, source = load_manifest(Path(cache))
+    return source is not None and (Path(source) / SPLITS_FILE).is_file()
+
+
 def ceiling_fields(
-    records: list[ScanRecord], min_speed_mps: float = MOVING_MIN_SPEED_MPS, seed: int = 0
+    records: list[ScanRecord],
+    min_speed_mps: float = MOVING_MIN_SPEED_MPS,
+    seed: int = 0,
+    by_place: bool = True,
 ) -> dict[str, CellMap]:
     """Per location, a site map fitted in-sample to its records' moving samples (world frame).
 
-    Locations with fewer than two moving samples get none (nothing to fit).
+    ``by_place=False`` fits one per sequence instead, for recordings whose sequences at one
+    place do not share a world frame (:func:`shares_world_frame`). Locations with fewer than
+    two moving samples get none (nothing to fit).
     """
     by_location: dict[str, list[ScanRecord]] = {}
     for r in records:
-        by_location.setdefault(location_of(r.sequence), []).append(r)
+        by_location.setdefault(location_of(r.sequence) if by_place else r.sequence, []).append(r)
     out = {}
     for location, recs in sorted(by_location.items()):
         xy, speed, heading = moving_world_samples(recs, min_speed_mps)
@@ -358,18 +374,23 @@ def score_ceiling(
     floor_log_prob: float | None = None,
     min_speed_mps: float = MOVING_MIN_SPEED_MPS,
     seed: int = 0,
+    by_place: bool = True,
 ) -> list[ScanScore]:
-    """The in-sample ceiling's moving-sample scores: each scan under its location's site map.
+    """The in-sample ceiling's moving-sample scores: each scan under its location's site map
+    (its sequence's with ``by_place=False``, see :func:`ceiling_fields`).
 
     A place with fewer than two moving samples in all its scans has no site map
     (:func:`ceiling_fields`); its scans, with one moving sample at most, are left out.
     """
-    sites = ceiling_fields(records, min_speed_mps, seed)
+    sites = ceiling_fields(records, min_speed_mps, seed, by_place)
+
+    def key(rec: ScanRecord) -> str:
+        return location_of(rec.sequence) if by_place else rec.sequence
 
     def site(rec: ScanRecord) -> MoDField:
-        return BaseFrameView(sites[location_of(rec.sequence)], rec.world_T_base)
+        return BaseFrameView(sites[key(rec)], rec.world_T_base)
 
-    mapped = [r for r in records if location_of(r.sequence) in sites]
+    mapped = [r for r in records if key(r) in sites]
     return score_scans(
         site, mapped, heading_std_rad, floor_log_prob, min_speed_mps, only_moving=True
     )
@@ -395,7 +416,8 @@ class EvaluateConfig:
     """Also score the floor: a Gaussian speed fitted on training samples × uniform heading."""
     ceiling: bool = True
     """Also score the in-sample ceiling on moving samples: per test location, a site map
-    (1 m cells) fitted to that location's own moving samples of the split."""
+    (1 m cells) fitted to that location's own moving samples of the split (per sequence on
+    real data, whose sequences do not share a world frame)."""
     moving_min_speed_mps: float = MOVING_MIN_SPEED_MPS
     """Samples at least this fast are the "moving" ones of the moving-sample columns."""
     heading_std_deg: float = 20.0
@@ -466,8 +488,9 @@ def evaluate(cfg: EvaluateConfig, progress: bool = True) -> list[SplitScore]:
         floor_all, floor_moving = fit_floor(train), fit_floor(train, moving)
         score(FLOOR, lambda r: floor_all, moving_field_of=lambda r: floor_moving)
     if cfg.ceiling:
+        by_place = shares_world_frame(cache)
         for split, recs in by_split.items():
-            scores = score_ceiling(recs, std, cfg.floor_log_prob, moving, cfg.seed)
+            scores = score_ceiling(recs, std, cfg.floor_log_prob, moving, cfg.seed, by_place)
             rows.append(summarize(CEILING, split, scores))
     if cfg.reference:
         speed = np.concatenate([r.sample_speed_mps for r in train])

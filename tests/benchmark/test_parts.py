@@ -148,15 +148,29 @@ def test_site_alignment_file(tmp_path: Path) -> None:
 
     good = tmp_path / "align.yaml"
     good.write_text(
-        "huang-2-2019-01-25_1:\n  train: [huang-2-2019-01-25_0]\n"
-        "  world_T_train: [[0, -1, 0, 2], [1, 0, 0, 3], [0, 0, 1, 0], [0, 0, 0, 1]]\n"
+        "huang-2-2019-01-25_1:\n"
+        "  huang-2-2019-01-25_0: [[0, -1, 0, 2], [1, 0, 0, 3], [0, 0, 1, 0], [0, 0, 0, 1]]\n"
     )
-    entry = _read_alignment(good)["huang-2-2019-01-25_1"]
-    assert entry["train"] == ["huang-2-2019-01-25_0"] and entry["world_T_train"][0, 3] == 2.0
-    bad = tmp_path / "bad.yaml"
-    bad.write_text("huang-2-2019-01-25_1:\n  train: [x]\n  world_T_train: [[1, 0], [0, 1]]\n")
-    with pytest.raises(DataError, match=r"bad\.yaml.*4×4"):
-        _read_alignment(bad)
+    train = {"huang-2-2019-01-25_0"}
+    pose = _read_alignment(good, train)["huang-2-2019-01-25_1"]["huang-2-2019-01-25_0"]
+    assert pose[0, 3] == 2.0 and pose[1, 0] == 1.0
+    for text, problem in [
+        ("x_1:\n  huang-2-2019-01-25_0: [[1, 0], [0, 1]]\n", "4×4"),
+        ("x_1:\n  other_0: [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]\n", "not a sequence"),
+        ("x_1: [huang-2-2019-01-25_0]\n", "mapping"),
+    ]:
+        bad = tmp_path / "bad.yaml"
+        bad.write_text(text)
+        with pytest.raises(DataError, match=rf"bad\.yaml.*{problem}"):
+            _read_alignment(bad, train)
+
+
+def test_places_drop_the_date() -> None:
+    from egonemo.benchmark.run import place_of
+
+    assert place_of("gates-ai-lab-2019-02-08_0") == place_of("gates-ai-lab-2019-04-17_0")
+    assert place_of("corridor-03-2026-01-10_1") == "corridor-03"
+    assert place_of("Cafeteria_1") == "Cafeteria_1"
 
 
 def test_site_map_is_seen_from_the_test_scan_through_the_alignment() -> None:
@@ -182,3 +196,38 @@ def test_site_map_is_seen_from_the_test_scan_through_the_alignment() -> None:
     field = scores.in_base_frame(East(), world_T_train)(rec)  # type: ignore[arg-type]
     lp = field.log_prob(np.zeros((2, 2)), np.ones(2), np.array([math.pi / 2, 0.0]))
     assert lp[0] > lp[1] + 9.0
+
+
+def test_real_sites_move_training_samples_into_the_test_frame(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from types import SimpleNamespace
+
+    from egonemo.benchmark.run import sites
+    from egonemo.geometry import pose_from_xy_yaw
+
+    def record(name: str) -> SimpleNamespace:
+        return SimpleNamespace(
+            sequence=name, frame_id=0, world_T_base=np.eye(4),
+            sample_xy=np.array([[1.0, 0.0]]), sample_speed_mps=np.array([1.2]),
+            sample_heading_rad=np.array([0.0]), sample_track_id=np.array([7]),
+            sample_t_s=np.array([0.5]),
+        )  # fmt: skip
+
+    pose = pose_from_xy_yaw(2.0, 3.0, math.pi / 2)
+    ctx = SimpleNamespace(
+        by_split={"test_known": [record("a-2019-01-02_1"), record("b-2019-01-02_1")]},
+        known_star=["a-2019-01-02_1", "b-2019-01-02_1"],
+        train=[record("a-2019-01-01_0")],
+        synthetic=False,
+        alignment={"a-2019-01-02_1": {"a-2019-01-01_0": pose}},
+    )
+    (site,) = sites(ctx)  # type: ignore[arg-type]
+    assert site.test_sequences == ("a-2019-01-02_1",)
+    np.testing.assert_allclose(site.xy, [[2.0, 4.0]], atol=1e-12)
+    np.testing.assert_allclose(site.heading_rad, [math.pi / 2])
+    assert "no alignment for b-2019-01-02_1" in capsys.readouterr().out
+    ctx.synthetic, ctx.alignment = True, {}  # a synthetic world: by place, frames shared
+    (site,) = sites(ctx)  # type: ignore[arg-type]
+    assert site.name == "a" and site.test_sequences == ("a-2019-01-02_1",)
+    np.testing.assert_allclose(site.xy, [[1.0, 0.0]])

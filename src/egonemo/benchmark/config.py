@@ -105,5 +105,10 @@ class BenchmarkConfig:
             wrong = [n for n in names if n not in known]
             if wrong:
                 raise ConfigError(f"{key}: unknown {wrong}; expected some of {list(known)}")
+        if self.nemo.time_encoding:
+            raise ConfigError(
+                "nemo.time_encoding: the benchmark fits NeMo-map without its time branch, as "
+                "the paper's Known* comparison does (a scan's map has no time of day)"
+            )
         if self.network not in ("demo", "paper"):
             raise ConfigError(f"network={self.network!r}: expected demo or paper")

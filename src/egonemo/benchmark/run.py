@@ -18,6 +18,7 @@ import dataclasses
 import functools
 import hashlib
 import math
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -36,7 +37,7 @@ from egonemo.config import atomic_write_text, config_to_dict, save_config
 from egonemo.data.records import ScanRecord
 from egonemo.data.splits import SPLITS_FILE, UNKNOWN_PARTS
 from egonemo.errors import DataError, EgonemoError
-from egonemo.evaluate import CEILING, FLOOR, location_of, split_records
+from egonemo.evaluate import CEILING, FLOOR, split_records
 from egonemo.field import MoDField
 from egonemo.model.evaluation import NEMO_MAP_LOG_PROB_FLOOR
 
@@ -77,7 +78,11 @@ class Context:
     train: list[ScanRecord]
     by_split: dict[str, list[ScanRecord]]
     known_star: list[str]
-    alignment: dict[str, Any]
+    synthetic: bool
+    """A synthetic world: a place's sequences share one world frame."""
+    alignment: dict[str, dict[str, np.ndarray]]
+    """Known* test sequence → {training sequence: the pose of its world frame in the test
+    sequence's} (real data; empty on a synthetic world)."""
 
 
 def _manifest_id(cache: Path) -> str:
@@ -94,12 +99,22 @@ def _raw_dataset(data: Path, cache: Path) -> Path | None:
     return Path(source) if source and Path(source).exists() else None
 
 
+def _is_synthetic(raw: Path | None) -> bool:
+    return raw is not None and (raw / SPLITS_FILE).is_file()
+
+
 def _known_star(cfg: BenchmarkConfig, raw: Path | None, known: list[ScanRecord]) -> list[str]:
     names = sorted({r.sequence for r in known})
     if cfg.known_star:
         return [n for n in cfg.known_star if n in names]
-    synthetic = raw is not None and (raw / SPLITS_FILE).is_file()
-    return names if synthetic else [n for n in JRDB_KNOWN_STAR if n in names]
+    return names if _is_synthetic(raw) else [n for n in JRDB_KNOWN_STAR if n in names]
+
+
+def place_of(sequence: str) -> str:
+    """The place a sequence was recorded at, its date and take dropped:
+    ``gates-ai-lab-2019-02-08_0`` → ``gates-ai-lab`` (JRDB records a place on several days),
+    ``corridor-03-2026-01-10_1`` → ``corridor-03``."""
+    return re.sub(r"-\d{4}-\d{2}-\d{2}(_\d+)?$", "", sequence)
 
 
 def prepare(cfg: BenchmarkConfig) -> Context:
@@ -129,6 +144,7 @@ def prepare(cfg: BenchmarkConfig) -> Context:
     star = set(known_star)
     if known_star and star != {r.sequence for r in by_split.get("test_known", [])}:
         by_split["known_star"] = [r for r in by_split["test_known"] if r.sequence in star]
+    sit_cache: Path | None = None
     if cfg.sit:
         sit_cache = ensure_cache(cfg.sit, out / "cache-sit", workers=cfg.workers)
         recs = [r for s in ("train", "val", "test") for r in _try_records(sit_cache, s)]
@@ -137,14 +153,17 @@ def prepare(cfg: BenchmarkConfig) -> Context:
         if not recs:
             raise EgonemoError(f"--sit {cfg.sit}: no scans (of scenes {list(cfg.sit_scenes)})")
         by_split["sit"] = recs[::every]
-    alignment: dict[str, Any] = {}
+    alignment: dict[str, dict[str, np.ndarray]] = {}
     if cfg.site_alignment:
-        alignment = _read_alignment(Path(cfg.site_alignment))
+        names = {r.sequence for r in train}
+        alignment = _read_alignment(Path(cfg.site_alignment), names)
     data_id = _manifest_id(cache)
-    if cfg.sit:
-        data_id += _manifest_id(out / "cache-sit")
+    if sit_cache is not None:
+        data_id += _manifest_id(sit_cache)
+    synthetic = _is_synthetic(raw)
+    store = CellStore(out)
     return Context(
-        cfg, out, cache, raw, CellStore(out), data_id, train, by_split, known_star, alignment
+        cfg, out, cache, raw, store, data_id, train, by_split, known_star, synthetic, alignment
     )
 
 
@@ -155,20 +174,27 @@ def _try_records(cache: Path, split: str) -> list[ScanRecord]:
         return []
 
 
-def _read_alignment(path: Path) -> dict[str, Any]:
+def _read_alignment(path: Path, train_names: set[str]) -> dict[str, dict[str, np.ndarray]]:
+    """``{test sequence: {training sequence: 4×4 pose of its world frame in the test's}}``."""
     try:
         raw = yaml.safe_load(path.read_text()) or {}
-        out = {}
-        for seq, entry in raw.items():
-            pose = np.asarray(entry.get("world_T_train", np.eye(4)), dtype=float)
-            if pose.shape != (4, 4) or not np.isfinite(pose).all():
-                raise ValueError(f"{seq}: world_T_train must be a finite 4×4 matrix")
-            out[str(seq)] = {"train": [str(s) for s in entry["train"]], "world_T_train": pose}
+        out: dict[str, dict[str, np.ndarray]] = {}
+        for test, poses in raw.items():
+            if not isinstance(poses, dict) or not poses:
+                raise ValueError(f"{test}: expected a mapping of training sequences to poses")
+            out[str(test)] = {}
+            for name, value in poses.items():
+                pose = np.asarray(value, dtype=float)
+                if pose.shape != (4, 4) or not np.isfinite(pose).all():
+                    raise ValueError(f"{test}/{name}: expected a finite 4×4 matrix")
+                if str(name) not in train_names:
+                    raise ValueError(f"{test}/{name}: not a sequence of the train split")
+                out[str(test)][str(name)] = pose
         return out
-    except (OSError, yaml.YAMLError, AttributeError, KeyError, TypeError, ValueError) as err:
+    except (OSError, yaml.YAMLError, AttributeError, TypeError, ValueError) as err:
         raise DataError(
-            f"site alignment {path}: expected per test sequence {{train: [sequences], "
-            f"world_T_train: 4×4}} ({err})"
+            f"site alignment {path}: expected per Known* test sequence a mapping of its "
+            f"training sequences to 4×4 poses (the training world frame in the test's): {err}"
         ) from err
 
 
@@ -205,9 +231,9 @@ def needed_runs(cfg: BenchmarkConfig) -> list[RunSpec]:
 def train_all(ctx: Context) -> dict[RunSpec, Path]:
     """Stage 2: every needed run trained (or reused); returns their checkpoints."""
     cfg = ctx.cfg
-    known_places = {location_of(r.sequence) for r in ctx.by_split.get("test_known", [])}
+    known_places = {place_of(r.sequence) for r in ctx.by_split.get("test_known", [])}
     train_names = sorted({r.sequence for r in ctx.train})
-    fewer = tuple(n for n in train_names if location_of(n) in known_places)
+    fewer = tuple(n for n in train_names if place_of(n) in known_places)
     first_half: Path | None = None
     out: dict[RunSpec, Path] = {}
     for spec in needed_runs(cfg):
@@ -223,16 +249,28 @@ def train_all(ctx: Context) -> dict[RunSpec, Path]:
                 print(f"skipping {spec.name}: the raw dataset is needed to cut sequences")
                 continue
             first_half = first_half or first_half_cache(ctx, train_names)
+            if first_half is None:
+                continue
             cache = first_half
         out[spec] = train_run(spec, cfg, cache, ctx.out, chosen)
     return out
 
 
-def first_half_cache(ctx: Context, train_names: list[str]) -> Path:
-    """The training sequences cut to their first ``reduced_fraction``, preprocessed."""
+def first_half_cache(ctx: Context, train_names: list[str]) -> Path | None:
+    """The training sequences cut to their first ``reduced_fraction``, preprocessed with the
+    main cache's settings (None, said, when the main cache was made with other settings than
+    the defaults, which the manifest does not record)."""
+    from egonemo.data.cache import read_manifest
     from egonemo.data.preprocess import PreprocessConfig, SourceConfig, preprocess
 
     assert ctx.raw is not None
+    made_with = {e.config_hash for e in read_manifest(ctx.cache).values()}
+    if made_with != {PreprocessConfig().output_hash()}:
+        print(
+            f"skipping shorter durations: {ctx.cache} was preprocessed with other settings than "
+            "the defaults; pass the raw dataset as --data"
+        )
+        return None
     target = ctx.out / "cache-first-part"
     source = SourceConfig(duration_fraction=ctx.cfg.reduced_fraction, sequences=tuple(train_names))
     summary = preprocess(ctx.raw, target, PreprocessConfig(source=source), ctx.cfg.workers, False)
@@ -252,7 +290,11 @@ def _estimator_field(checkpoint: Path, device: str) -> scores.FieldOf:
 
 def _key(ctx: Context, **extra: Any) -> dict[str, Any]:
     every = max(ctx.cfg.scan_every, 4) if ctx.cfg.quick else ctx.cfg.scan_every
-    return {"version": __version__, "data": ctx.data_id, "scan_every": every, **extra}
+    key = {"version": __version__, "data": ctx.data_id, "scan_every": every, **extra}
+    for name in ("known_star", "sit_scenes"):  # only when set: defaults derive from the data
+        if getattr(ctx.cfg, name):
+            key[name] = list(getattr(ctx.cfg, name))
+    return key
 
 
 def score_runs(ctx: Context, checkpoints: dict[RunSpec, Path]) -> list[Row]:
@@ -260,7 +302,7 @@ def score_runs(ctx: Context, checkpoints: dict[RunSpec, Path]) -> list[Row]:
     rows = ctx.store.cell(
         "yardsticks",
         _key(ctx, splits=sorted(ctx.by_split)),
-        lambda: scores.yardstick_rows(ctx.train, ctx.by_split),
+        lambda: scores.yardstick_rows(ctx.train, ctx.by_split, ctx.synthetic),
     )
     for spec, ckpt in checkpoints.items():
         labels = {
@@ -290,28 +332,76 @@ def spec_label(labels: dict[str, Any]) -> str:
     return f"{labels['preset']}-{labels['input']}-{labels['training']}"
 
 
-def score_sites(ctx: Context, seed: int) -> list[Row]:
-    """NeMo-map, CLiFF-map and BFF fitted per place on its training observations, scored on
-    that place's Known* scans."""
+@dataclass(frozen=True)
+class Site:
+    """A place with site maps: its training samples in the frame its Known* scans share."""
+
+    name: str
+    test_sequences: tuple[str, ...]
+    xy: np.ndarray
+    """(N, 2) training sample positions in the test sequences' world frame."""
+    speed_mps: np.ndarray
+    heading_rad: np.ndarray
+    """(N,) in that frame."""
+
+
+def sites(ctx: Context) -> list[Site]:
+    """The places the site maps are fitted for, each with its training samples.
+
+    On a synthetic world a place's sequences share one world frame: its training sequences'
+    samples serve every Known* sequence of the place. On real data each sequence has its own
+    odometry origin, so only the pairs of ``site_alignment`` exist, each training sequence's
+    samples moved into its test sequence's frame by its pose.
+    """
+    from egonemo.evaluate import moving_world_samples
+
     records = ctx.by_split.get("known_star") or [
         r for r in ctx.by_split.get("test_known", []) if r.sequence in set(ctx.known_star)
     ]
-    if not records:
+    tested = sorted({r.sequence for r in records})
+    out = []
+    if ctx.synthetic:
+        for place in sorted({place_of(n) for n in tested}):
+            train = [r for r in ctx.train if place_of(r.sequence) == place]
+            if train:
+                here = tuple(n for n in tested if place_of(n) == place)
+                out.append(Site(place, here, *moving_world_samples(train, 0.0)))
+        return out
+    missing = [n for n in tested if n not in ctx.alignment]
+    if missing:
+        print(
+            f"site maps: no alignment for {', '.join(missing)} (real sequences do not share a "
+            "world frame; give --set site_alignment=FILE, docs/benchmark.md); left out"
+        )
+    for test in (n for n in tested if n in ctx.alignment):
+        parts = []
+        for name, pose in ctx.alignment[test].items():
+            xy, speed, heading = moving_world_samples([r for r in ctx.train if r.sequence == name])
+            yaw = math.atan2(pose[1, 0], pose[0, 0])
+            parts.append(
+                (xy @ pose[:2, :2].T + pose[:2, 3], speed, (heading + yaw) % (2 * math.pi))
+            )
+        xy, speed, heading = (np.concatenate([p[i] for p in parts]) for i in range(3))
+        out.append(Site(test, (test,), xy, speed, heading))
+    return out
+
+
+def score_sites(ctx: Context, seed: int) -> list[Row]:
+    """NeMo-map, CLiFF-map and BFF fitted per place on its training observations, scored on
+    that place's Known* scans; the CLiFF-maps are written to ``OUT/cliff/PLACE.csv``."""
+    places = sites(ctx)
+    if not places:
         return []
-    synthetic = not ctx.alignment
-    if not synthetic and any(s not in ctx.alignment for s in ctx.known_star):
-        missing = [s for s in ctx.known_star if s not in ctx.alignment]
-        print(f"site maps: no alignment for {missing}; they are left out")
     key = _key(
         ctx,
         seed=seed,
         nemo=config_to_dict(_nemo_cfg(ctx, seed)),
         cliff=config_to_dict(ctx.cfg.cliff),
         bff=config_to_dict(ctx.cfg.bff),
-        known_star=ctx.known_star,
-        alignment=str(ctx.alignment),
+        sites=[(p.name, p.test_sequences, len(p.speed_mps)) for p in places],
+        alignment={t: {n: p.tolist() for n, p in m.items()} for t, m in ctx.alignment.items()},
     )
-    return ctx.store.cell(f"sites-s{seed}", key, lambda: _fit_and_score_sites(ctx, records, seed))
+    return ctx.store.cell(f"sites-s{seed}", key, lambda: _fit_and_score_sites(ctx, places, seed))
 
 
 def _nemo_cfg(ctx: Context, seed: int) -> Any:
@@ -321,57 +411,56 @@ def _nemo_cfg(ctx: Context, seed: int) -> Any:
     return nemo
 
 
-def site_groups(
-    ctx: Context, records: list[ScanRecord]
-) -> list[tuple[str, list[ScanRecord], list[ScanRecord], np.ndarray | None]]:
-    """Per place: (name, its training records, its Known* test records, world_T_train)."""
-    groups = []
-    if ctx.alignment:
-        for seq, entry in sorted(ctx.alignment.items()):
-            test = [r for r in records if r.sequence == seq]
-            train = [r for r in ctx.train if r.sequence in set(entry["train"])]
-            if test and train:
-                groups.append((seq, train, test, entry["world_T_train"]))
-        return groups
-    by_place: dict[str, list[ScanRecord]] = {}
-    for r in records:
-        by_place.setdefault(location_of(r.sequence), []).append(r)
-    for place, test in sorted(by_place.items()):
-        train = [r for r in ctx.train if location_of(r.sequence) == place]
-        if train:
-            groups.append((place, train, test, None))
-    return groups
-
-
-def _fit_and_score_sites(ctx: Context, records: list[ScanRecord], seed: int) -> list[Row]:
+def _fit_and_score_sites(ctx: Context, places: list[Site], seed: int) -> list[Row]:
     from egonemo.baselines.bff import BayesianFloorField
     from egonemo.baselines.cliff_build import build_cliff_map, write_cliff_csv
     from egonemo.baselines.nemo import fit_nemo_map
-    from egonemo.evaluate import moving_world_samples, score_scans, summarize
+    from egonemo.evaluate import score_scans, summarize
+    from egonemo.yardsticks import MOVING_MIN_SPEED_MPS
 
     per_method: dict[str, list[Any]] = {m: [] for m in SITE_MAPS}
     nemo_cfg = _nemo_cfg(ctx, seed)
-    for place, train, test, world_T_train in site_groups(ctx, records):
-        xy, speed, heading = moving_world_samples(train, 0.0)
-        if len(speed) < 10:
-            print(f"site maps: {place} has {len(speed)} training samples; left out")
+    records = [r for split in ("known_star", "test_known") for r in ctx.by_split.get(split, [])]
+    for site in places:
+        xy, speed, heading = site.xy, site.speed_mps, site.heading_rad
+        test = list({(r.sequence, r.frame_id): r for r in records
+                     if r.sequence in site.test_sequences}.values())  # fmt: skip
+        if len(speed) < 10 or not test:
+            print(f"site maps: {site.name} has {len(speed)} training samples; left out")
             continue
         start = time.perf_counter()
-        fields: dict[str, tuple[MoDField, float | None]] = {}
+        # Each map in the test sequences' world frame, with the field for the moving columns
+        # (BFF has no speed model: it takes the place's speed prior, fitted on the moving
+        # samples for the moving columns as the floor is).
+        fields: dict[str, tuple[MoDField, MoDField, float | None]] = {}
         nemo = fit_nemo_map(xy, speed, heading, nemo_cfg)
-        fields["NeMo-map"] = (nemo, None)
+        fields["NeMo-map"] = (nemo, nemo, None)
         built = build_cliff_map(xy, speed, heading, ctx.cfg.cliff)
         if len(built.rows):
-            write_cliff_csv(ctx.out / "cliff" / f"{place}.csv", built.rows)
+            write_cliff_csv(ctx.out / "cliff" / f"{site.name}.csv", built.rows)
+            cliff = built.field(ctx.cfg.cliff.radius_m)
             # Beyond every CLiFF location the density is 0: floored at 1e-12 as NeMo-map's
             # evaluation of CLiFF maps does (NLL 27.63 there).
-            fields["CLiFF-map"] = (built.field(ctx.cfg.cliff.radius_m), NEMO_MAP_LOG_PROB_FLOOR)
-        bff = BayesianFloorField.fit(xy, speed, heading, scores.speed_prior(speed), ctx.cfg.bff)
-        fields["BFF (on-site)"] = (bff, None)
-        for name, (world_field, floor) in fields.items():
-            field_of = scores.in_base_frame(world_field, world_T_train)
-            per_method[name] += score_scans(field_of, test, scores.HEADING_STD_RAD, floor)
-        print(f"site maps of {place}: {len(speed)} samples, {time.perf_counter() - start:.0f} s")
+            fields["CLiFF-map"] = (cliff, cliff, NEMO_MAP_LOG_PROB_FLOOR)
+        moving = speed >= MOVING_MIN_SPEED_MPS
+        if moving.sum() >= 2:
+            bff_args = (xy, speed, heading)
+            bff = BayesianFloorField.fit(*bff_args, scores.speed_prior(speed), ctx.cfg.bff)
+            bff_moving = BayesianFloorField.fit(
+                *bff_args, scores.speed_prior(speed[moving]), ctx.cfg.bff
+            )
+            fields["BFF (on-site)"] = (bff, bff_moving, None)
+        for name, (world_field, moving_field, floor) in fields.items():
+            per_method[name] += score_scans(
+                scores.in_base_frame(world_field, None),
+                test,
+                scores.HEADING_STD_RAD,
+                floor,
+                moving_field_of=scores.in_base_frame(moving_field, None),
+            )
+        print(
+            f"site maps of {site.name}: {len(speed)} samples, {time.perf_counter() - start:.0f} s"
+        )
     return [
         scores.split_row(summarize(name, "known_star", s), seed=seed)
         for name, s in per_method.items()
@@ -421,16 +510,17 @@ def _frames(
 
 
 def score_trajectories(ctx: Context, checkpoints: dict[RunSpec, Path]) -> list[Row]:
-    """CV, EgoNeMo-HMP and CLiFF-LHMP on Ours' maps per test split, and on the built CLiFF
-    maps of the Known* places."""
-    from egonemo.data.cliff import load_cliff_map
-    from egonemo.model.estimator import MoDEstimator
-    from egonemo.predict.on_dataset import open_split
-
+    """CV, EgoNeMo-HMP and CLiFF-LHMP on Ours' maps per test split, and on the CLiFF-maps
+    built at the Known* places (each in its test sequences' world frame, as their tracks)."""
     if ctx.raw is None:
         print("trajectories: the raw dataset (tracks) is needed; table left out")
         return []
     horizons = (6, 12) if ctx.cfg.quick else ctx.cfg.horizons
+    maps = {
+        site.test_sequences: ctx.out / "cliff" / f"{site.name}.csv"
+        for site in sites(ctx)
+        if (ctx.out / "cliff" / f"{site.name}.csv").is_file()
+    }
     rows: list[Row] = []
     for spec, ckpt in checkpoints.items():
         if (spec.preset, spec.input, spec.training) != (OURS, "points", "full"):
@@ -439,49 +529,52 @@ def score_trajectories(ctx: Context, checkpoints: dict[RunSpec, Path]) -> list[R
             ctx,
             checkpoint=file_identity(ckpt),
             horizons=horizons,
-            cliff=sorted(str(p) for p in (ctx.out / "cliff").glob("*.csv")),
+            cliff=config_to_dict(ctx.cfg.cliff),
+            cliff_maps=sorted((list(k), _digest(v)) for k, v in maps.items()),
         )
-
-        def compute(ckpt: Path = ckpt, seed: int = spec.seed) -> list[Row]:
-            est = MoDEstimator.from_checkpoint(ckpt, device=ctx.cfg.device)
-            out: list[Row] = []
-            for split in ("test_known", "test_unknown"):
-                try:
-                    seqs = open_split(ctx.raw, split)  # type: ignore[arg-type]
-                except DataError:
-                    continue
-                out += scores.trajectory_rows(
-                    [(seqs, est.estimate, None)],
-                    ["cvm", "hmp", "cliff-lhmp"],
-                    "Ours",
-                    horizons,
-                    split,
-                    seed=seed,
-                )
-                if split == "test_known" and not ctx.alignment:
-                    groups = []
-                    for place in sorted({location_of(s.name) for s in seqs}):
-                        csv = ctx.out / "cliff" / f"{place}.csv"
-                        if csv.is_file():
-                            here = [s for s in seqs if location_of(s.name) == place]
-                            cliff = load_cliff_map(csv, ctx.cfg.cliff.radius_m)
-                            groups.append((here, None, cliff))
-                    if groups:
-                        out += [
-                            {**r, "split": "known_star"}
-                            for r in scores.trajectory_rows(
-                                groups,
-                                ["cvm", "hmp", "cliff-lhmp"],
-                                "CLiFF-map",
-                                horizons,
-                                split,
-                                seed=seed,
-                            )
-                        ]
-            return out
-
+        compute = functools.partial(_trajectories, ctx, ckpt, spec.seed, horizons, maps)
         rows += ctx.store.cell(f"trajectories-{spec.name}", key, compute)
     return rows
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+
+
+def _trajectories(
+    ctx: Context,
+    ckpt: Path,
+    seed: int,
+    horizons: tuple[int, ...],
+    maps: dict[tuple[str, ...], Path],
+) -> list[Row]:
+    from egonemo.data.cliff import load_cliff_map
+    from egonemo.model.estimator import MoDEstimator
+    from egonemo.predict.on_dataset import open_split
+
+    assert ctx.raw is not None
+    est = MoDEstimator.from_checkpoint(ckpt, device=ctx.cfg.device)
+    methods = ["cvm", "hmp", "cliff-lhmp"]
+    out: list[Row] = []
+    for split in ("test_known", "test_unknown"):
+        try:
+            seqs = open_split(ctx.raw, split)
+        except DataError:
+            continue
+        out += scores.trajectory_rows(
+            [(seqs, est.estimate, None)], methods, "Ours", horizons, split, seed=seed
+        )
+        if split == "test_known" and maps:
+            radius = ctx.cfg.cliff.radius_m
+            groups = [
+                ([s for s in seqs if s.name in names], None, load_cliff_map(csv, radius))
+                for names, csv in sorted(maps.items())
+            ]
+            groups = [g for g in groups if g[0]]
+            out += scores.trajectory_rows(
+                groups, methods, "CLiFF-map", horizons, "known_star", seed=seed
+            )
+    return out
 
 
 # --------------------------------------------------------------------------- tables
@@ -639,9 +732,10 @@ def build_tables(ctx: Context, rows: list[Row]) -> list[tables.Table]:
                 f"trajectories-{split}",
                 f"Trajectories: {where}",
                 "Best-of-3 average and final displacement error (m) after T steps of 1/3 s, "
-                "over pedestrians whose current position the map covers (the same for every "
-                "method); constant velocity uses the mean-vector observed speed as "
-                "EgoNeMo-HMP does. CLiFF-LHMP draws 20 rollouts.",
+                "over pedestrians whose current position the map covers (the same windows for "
+                "every method; a CLiFF-LHMP rollout that leaves the map ends, and its means are "
+                "over the pedestrians it still scores); constant velocity uses the mean-vector "
+                "observed speed as EgoNeMo-HMP does. CLiFF-LHMP draws 20 rollouts.",
                 cols,
             )
             out.append(tables.fill(t, rows, _by_key("ade@" + str(horizons[0]))))

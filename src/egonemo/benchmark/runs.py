@@ -2,13 +2,15 @@
 
 Every run trains in its own process (``python -m egonemo train --config RUN.yaml``): memory is
 returned between runs (a long table in one process grew by ~2 GB a run) and a failed run names
-itself. A run is reused when its folder holds ``COMPLETE`` and ``best.ckpt`` and the resolved
-experiment it was trained with equals the one asked for, so a killed benchmark continues where
-it stopped; an unfinished or outdated run starts afresh.
+itself. A run is reused when its folder holds ``COMPLETE`` and ``best.ckpt``, the resolved
+experiment it was trained with equals the one asked for and its cache is the one it trained on
+(``COMPLETE`` names the cache's manifest), so a killed benchmark continues where it stopped;
+an unfinished or outdated run starts afresh.
 """
 
 from __future__ import annotations
 
+import hashlib
 import shutil
 import subprocess
 import sys
@@ -61,13 +63,31 @@ def run_config(
             f"experiment.optim.epochs={1 if cfg.quick else cfg.epochs}",
             f"run.data={cache}",
             f"run.out={out / 'runs' / spec.name}",
-            f"run.val_sequences={1 if cfg.quick else 2}",
+            # "fewer locations" has no sequence to spare: a held-out one could be a place's
+            # only one (its best.ckpt is then chosen by the training loss)
+            f"run.val_sequences={_val_sequences(spec, cfg)}",
             "run.progress_bar=false",
             *(QUICK_TRAINING if cfg.quick else ()),
             *(chosen if train_sequences else ()),
             *cfg.train_overrides,
         ],
     )
+
+
+def _val_sequences(spec: RunSpec, cfg: BenchmarkConfig) -> int:
+    if spec.training == "fewer locations":
+        return 0
+    return 1 if cfg.quick else 2
+
+
+def _data_id(cache: Path) -> str:
+    return hashlib.sha256((cache / "manifest.json").read_bytes()).hexdigest()[:16]
+
+
+def _same_data(complete: str, stamp: str) -> bool:
+    """Whether a finished run trained on this cache (a COMPLETE written before runs named
+    their cache says nothing: taken as this one)."""
+    return complete.startswith(stamp) or not complete.startswith("data ")
 
 
 def train_run(
@@ -82,13 +102,17 @@ def train_run(
     # Compared as configs, not as text: a setting added since (with its default) changes
     # nothing that was trained.
     old = load_config(TrainConfig, record) if record.is_file() else None
-    complete = run_dir / "COMPLETE"  # written once training returned: a killed run has none
+    # COMPLETE is written once training returned (a killed run has none) and names the
+    # cache it trained on: a rebuilt cache retrains.
+    complete = run_dir / "COMPLETE"
+    stamp = f"data {_data_id(cache)}\n"
     if (
         complete.is_file()
         and best.is_file()
         and old is not None
         and old.experiment == train_cfg.experiment
         and old.run.data == train_cfg.run.data
+        and _same_data(complete.read_text(), stamp)
     ):
         return best
     save_config(train_cfg, record)
@@ -104,6 +128,6 @@ def train_run(
     if status != 0 or not best.is_file():
         raise EgonemoError(f"training {spec.name} failed (exit {status}); its output is in {log}")
     seconds = time.perf_counter() - start
-    complete.write_text(f"trained in {seconds:.0f} s\n")
+    complete.write_text(f"{stamp}trained in {seconds:.0f} s\n")
     print(f"trained {spec.name} in {seconds:.0f} s", flush=True)
     return best

@@ -83,9 +83,12 @@ def score_splits(
     return rows
 
 
-def yardstick_rows(train: list[ScanRecord], by_split: dict[str, list[ScanRecord]]) -> list[Row]:
+def yardstick_rows(
+    train: list[ScanRecord], by_split: dict[str, list[ScanRecord]], by_place: bool = True
+) -> list[Row]:
     """The floor (speed prior × uniform heading, fitted on the training samples; on the
-    moving ones for the moving columns) and the in-sample ceiling on every split."""
+    moving ones for the moving columns) and the in-sample ceiling on every split (per place,
+    or per sequence where a place's sequences do not share a world frame)."""
     floor_all, floor_moving = fit_floor(train), fit_floor(train, MOVING_MIN_SPEED_MPS)
     rows = []
     for split, records in by_split.items():
@@ -93,7 +96,7 @@ def yardstick_rows(train: list[ScanRecord], by_split: dict[str, list[ScanRecord]
             lambda r: floor_all, records, HEADING_STD_RAD, moving_field_of=lambda r: floor_moving
         )
         rows.append(split_row(summarize(FLOOR, split, scores)))
-        ceiling = score_ceiling(records, HEADING_STD_RAD)
+        ceiling = score_ceiling(records, HEADING_STD_RAD, by_place=by_place)
         rows.append(split_row(summarize(CEILING, split, ceiling)))
     return rows
 

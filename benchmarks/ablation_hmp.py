@@ -74,6 +74,13 @@ VARIANTS: dict[str, dict[str, Any]] = {
         "heading_std_rate_rad_per_s": 0.4 * 3.0,
     },
     "mean-vector + map mode": {"observed_speed": "mean_vector", "mode_velocity": "map"},
+    # Outside the crop with the defaults: the crop's border features, or the paper's zero
+    # features ("padding" is the map's setting, not HMP's: `egonemo predict --set padding=...`).
+    "outside crop: query, border features": {"outside_crop": "query"},
+    "outside crop: query, zero features (the paper's)": {
+        "outside_crop": "query",
+        "padding": "zeros",
+    },
     "mean-vector + map mode + stop-aware": {
         "observed_speed": "mean_vector",
         "mode_velocity": "map",
@@ -91,11 +98,13 @@ PARTS = {
 
 
 def hmp_config(settings: dict[str, Any]) -> HMPConfig | None:
-    """The defaults with ``settings`` changed; None when this build lacks one of them."""
+    """The defaults with ``settings`` changed (``padding`` is the map's, not HMP's); None when
+    this build lacks one of them."""
     names = {f.name for f in dataclasses.fields(HMPConfig)}
-    if not set(settings) <= names:
+    hmp = {k: v for k, v in settings.items() if k != "padding"}
+    if not set(hmp) <= names:
         return None
-    return dataclasses.replace(HMPConfig(), **settings)
+    return dataclasses.replace(HMPConfig(), **hmp)
 
 
 def row(part: str, name: str, res: EvaluationResult, cvm: EvaluationResult) -> dict[str, Any]:
@@ -157,6 +166,10 @@ def main(argv: list[str] | None = None) -> int:
         keep = inside_map(pooled)
         windows = Windows(*(np.asarray(a)[keep] for a in pooled.windows))
         map_for = functools.lru_cache(maxsize=None)(pooled.map_for)  # one estimate per scan
+        zero_padded = functools.partial(estimator.estimate, padding="zeros")
+        zeros_for = functools.lru_cache(maxsize=None)(
+            pool_windows(sequences, zero_padded, windows_cfg).map_for
+        )
         cvm = evaluate(windows, map_for, "cvm", args.horizons, dt_s)
         rows.append(row(part, "constant velocity", cvm, cvm))
         if "observed_speed" in {f.name for f in dataclasses.fields(CVMConfig)}:
@@ -168,7 +181,8 @@ def main(argv: list[str] | None = None) -> int:
             if hmp is None:
                 print(f"skipping {name!r}: this build has no {VARIANTS[name]}", file=sys.stderr)
                 continue
-            res = evaluate(windows, map_for, "hmp", args.horizons, dt_s, MethodConfig(hmp=hmp))
+            maps = zeros_for if VARIANTS[name].get("padding") == "zeros" else map_for
+            res = evaluate(windows, maps, "hmp", args.horizons, dt_s, MethodConfig(hmp=hmp))
             rows.append(row(part, name, res, cvm))
             print(markdown(rows[-1:], args.horizons).splitlines()[-1], flush=True)
         print(f"{part}: {len(windows.t_now_s)} windows, {time.perf_counter() - start:.0f} s")

@@ -88,3 +88,25 @@ def test_receptive_field_of_a_conv_chain() -> None:
     assert receptive_field([]) == 1
     assert receptive_field([(3, 1), (3, 1)]) == 5
     assert receptive_field([(3, 2), (3, 1)]) == 7  # the second conv steps 2 input cells
+
+
+def test_zero_padding_matches_grid_sample() -> None:
+    """``padding="zeros"``: the paper's zero-padded features outside the crop."""
+    gen = torch.Generator().manual_seed(3)
+    bev = torch.randn(2, 5, 100, 100, generator=gen, dtype=torch.float64)
+    xy = (torch.rand(2, 300, 2, generator=gen, dtype=torch.float64) * 2 - 1) * 11.0
+    xy[0, :3] = torch.tensor([[0.0, 30.0], [-10.05, 0.0], [10.2, 10.2]], dtype=torch.float64)
+    ours = bilinear_sample(bev, xy, GRID, padding="zeros")
+    ref = F.grid_sample(
+        bev,
+        GRID.xy_to_normalized(xy)[:, :, None, :],
+        mode="bilinear",
+        padding_mode="zeros",
+        align_corners=False,
+    )
+    torch.testing.assert_close(ours, ref[..., 0].transpose(1, 2), rtol=0, atol=1e-12)
+    # Far outside: nothing; half a cell beyond the outer centre (on the edge): half of it.
+    assert ours[0, 0].abs().max() == 0 and ours[0, 2].abs().max() == 0
+    edge = torch.tensor([[[-10.0, 0.1]]], dtype=torch.float64)
+    half = bilinear_sample(bev[:1], edge, GRID, "zeros")
+    torch.testing.assert_close(half[0, 0], 0.5 * bev[0, :, 50, 0], rtol=0, atol=1e-12)

@@ -47,6 +47,19 @@ def test_numpy_query_equals_torch_forward(heading: str, frame: str) -> None:
     turn = torch.remainder(fast.mean_heading - slow.mean_heading + math.pi, 2 * math.pi) - math.pi
     assert float(turn.abs().max()) < (2e-3 if frame == "geometry" else 1e-5)
 
+    # Zero padding (the paper's features beyond the crop): the same on both paths, and
+    # different from the border read outside the crop only.
+    zeros = est.estimate(points.astype(np.float32), padding="zeros")
+    with torch.no_grad():
+        slow0 = model.motion(zeros.bev, torch.as_tensor(xy, dtype=torch.float32)[None],
+                             padding="zeros").reshape(len(xy))  # fmt: skip
+    fast0 = zeros.query(xy)
+    torch.testing.assert_close(fast0.log_weights, slow0.log_weights, rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(fast0.mean_speed, slow0.mean_speed, rtol=1e-4, atol=1e-5)
+    inside = np.abs(xy).max(axis=1) < 9.9
+    torch.testing.assert_close(fast0.mean_speed[inside], fast.mean_speed[inside])
+    assert not torch.allclose(fast0.mean_speed[-2], fast.mean_speed[-2])  # (15, -20)
+
 
 def test_predictor_fast_path_equals_the_mixture_path() -> None:
     from egonemo.predict import predict_trajectories

@@ -15,12 +15,15 @@ horizon are printed as a table and written as CSV (``--out``). Where the maps co
 from __future__ import annotations
 
 import argparse
+import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from egonemo.commands._common import add_config_arguments, resolve_config
+from egonemo.config import ConfigError
 from egonemo.errors import DataError, EgonemoError
+from egonemo.model.bev import Padding
 from egonemo.predict.evaluate import METHODS, MethodConfig
 from egonemo.predict.tracks import WindowConfig
 
@@ -40,10 +43,18 @@ class PredictConfig:
     """Horizons (steps of 1/fps) at which ADE and FDE are reported."""
     cliff_radius_m: float = 1.0
     """Support radius of a CLiFF-map: the nearest location within it answers a query."""
+    padding: Padding = "border"
+    """What an EgoNeMo map answers outside its 20 m crop (read with
+    ``method.hmp.outside_crop=query``): ``border``, the crop's border features, or ``zeros``,
+    zero features as the paper's model reads beyond its crop."""
     windows: WindowConfig = field(default_factory=WindowConfig)
     """How tracks become evaluation windows."""
     method: MethodConfig = field(default_factory=MethodConfig)
     """The predictors' parameters (k, CLiFF-LHMP samples, each method's own settings)."""
+
+    def __post_init__(self) -> None:
+        if self.padding not in ("border", "zeros"):
+            raise ConfigError(f"padding={self.padding!r}: expected border or zeros")
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -144,7 +155,8 @@ def run_on_dataset(args: argparse.Namespace, cfg: PredictConfig) -> int:
     if args.checkpoint is not None:
         from egonemo.model.estimator import MoDEstimator
 
-        field_of_scan = MoDEstimator.from_checkpoint(args.checkpoint, device="auto").estimate
+        estimator = MoDEstimator.from_checkpoint(args.checkpoint, device="auto")
+        field_of_scan = functools.partial(estimator.estimate, padding=cfg.padding)
     elif args.cliff_map is not None:
         fixed = load_cliff_field(args.cliff_map, cfg.cliff_radius_m)
     results, pooled = predict_on_sequences(

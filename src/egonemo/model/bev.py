@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import torch
 from torch import Tensor
@@ -85,10 +86,17 @@ class BEVGrid:
         return xy / self.half_extent_m
 
 
-def bilinear_sample(bev: Tensor, xy: Tensor, grid: BEVGrid) -> Tensor:
+#: How a bilinear read treats positions outside the crop: ``border`` reads the clamped border
+#: value (the default), ``zeros`` takes features beyond the grid as 0 (``grid_sample``'s zero
+#: padding; how the paper keeps querying outside the crop).
+Padding = Literal["border", "zeros"]
+
+
+def bilinear_sample(bev: Tensor, xy: Tensor, grid: BEVGrid, padding: Padding = "border") -> Tensor:
     """Bilinear features of ``bev (B, C, H, W)`` at base-frame positions ``xy (B, M, 2)``.
 
-    Returns ``(B, M, C)``. Positions outside the crop read the clamped border value.
+    Returns ``(B, M, C)``. Positions outside the crop read the clamped border value, or with
+    ``padding="zeros"`` a blend towards 0 that reaches it one cell beyond the outer centres.
     """
     b, c, h, w = bev.shape
     n = grid.num_cells
@@ -96,10 +104,16 @@ def bilinear_sample(bev: Tensor, xy: Tensor, grid: BEVGrid) -> Tensor:
         raise ValueError(f"BEV map is {h}x{w}; the grid has {n}x{n} cells")
     if xy.ndim != 3 or xy.shape[0] != b or xy.shape[2] != 2:
         raise ValueError(f"xy must be (B={b}, M, 2), got {tuple(xy.shape)}")
+    if padding not in ("border", "zeros"):
+        raise ValueError(f"padding must be border or zeros, not {padding!r}")
     # Continuous pixel coordinates: cell centre i sits at i (hence the -0.5).
     pix = (xy.to(bev.dtype) + grid.half_extent_m) / grid.cell_m - 0.5  # (B, M, 2)
-    pix = pix.clamp(0.0, n - 1.0)
-    lo = pix.floor().clamp(max=n - 2).long()  # (B, M, 2); the last cell uses frac = 1
+    if padding == "border":
+        pix = pix.clamp(0.0, n - 1.0)
+        lo = pix.floor().clamp(max=n - 2).long()  # (B, M, 2); the last cell uses frac = 1
+    else:
+        pix = pix.clamp(-2.0, n + 1.0)  # far positions: every corner outside, as at -2
+        lo = pix.floor().long()
     frac = pix - lo  # (B, M, 2) in [0, 1]
     x0, y0 = lo[..., 0], lo[..., 1]  # (B, M)
     x1, y1 = x0 + 1, y0 + 1
@@ -110,8 +124,10 @@ def bilinear_sample(bev: Tensor, xy: Tensor, grid: BEVGrid) -> Tensor:
     base = (torch.arange(b, device=bev.device) * (h * w))[:, None]  # (B, 1)
 
     def corner(iy: Tensor, ix: Tensor) -> Tensor:  # (B, M) -> (B, M, C)
-        rows = (base + iy * w + ix).reshape(-1)  # (B·M,)
-        return table.index_select(0, rows).view(b, -1, c)
+        inside = (ix >= 0) & (ix < n) & (iy >= 0) & (iy < n)
+        rows = (base + iy.clamp(0, n - 1) * w + ix.clamp(0, n - 1)).reshape(-1)  # (B·M,)
+        feats = table.index_select(0, rows).view(b, -1, c)
+        return feats if padding == "border" else feats * inside[..., None].to(feats.dtype)
 
     top = corner(y0, x0) * (1 - fx) + corner(y0, x1) * fx
     bottom = corner(y1, x0) * (1 - fx) + corner(y1, x1) * fx

@@ -36,7 +36,7 @@ from egonemo.config import (
 from egonemo.errors import EgonemoError
 from egonemo.field import mixture_log_prob
 from egonemo.mixture import SWGMM, check_query_shapes
-from egonemo.model.bev import BEVGrid, bilinear_sample
+from egonemo.model.bev import BEVGrid, Padding, bilinear_sample
 from egonemo.model.heads import mixture_raw
 from egonemo.model.network import EgoNeMo
 from egonemo.model.presets import EgoNeMoConfig
@@ -189,22 +189,31 @@ def _raw_to_parameters(raw: np.ndarray, k: int) -> tuple[np.ndarray, ...]:  # pr
 
 @numba.njit(cache=True)
 def _bilinear_rows(
-    table: np.ndarray, xy: np.ndarray, n: int, half_m: float, cell_m: float
+    table: np.ndarray, xy: np.ndarray, n: int, half_m: float, cell_m: float, zeros: bool
 ) -> np.ndarray:  # pragma: no cover
-    """:func:`~egonemo.model.bev.bilinear_sample` of a ``(n·n, C)`` table at ``xy (M, 2)``."""
+    """:func:`~egonemo.model.bev.bilinear_sample` of a ``(n·n, C)`` table at ``xy (M, 2)``
+    (``zeros``: its zero padding, else the clamped border)."""
     m, c = xy.shape[0], table.shape[1]
-    out = np.empty((m, c), np.float32)
+    out = np.zeros((m, c), np.float32)
     for i in range(m):
-        px = min(max((xy[i, 0] + half_m) / cell_m - 0.5, 0.0), n - 1.0)
-        py = min(max((xy[i, 1] + half_m) / cell_m - 0.5, 0.0), n - 1.0)
-        x0 = min(int(np.floor(px)), n - 2)
-        y0 = min(int(np.floor(py)), n - 2)
+        px = (xy[i, 0] + half_m) / cell_m - 0.5
+        py = (xy[i, 1] + half_m) / cell_m - 0.5
+        if zeros:
+            px, py = min(max(px, -2.0), n + 1.0), min(max(py, -2.0), n + 1.0)
+            x0, y0 = int(np.floor(px)), int(np.floor(py))
+        else:
+            px, py = min(max(px, 0.0), n - 1.0), min(max(py, 0.0), n - 1.0)
+            x0, y0 = min(int(np.floor(px)), n - 2), min(int(np.floor(py)), n - 2)
         fx, fy = np.float32(px - x0), np.float32(py - y0)
-        r = y0 * n + x0
-        for j in range(c):
-            top = table[r, j] * (1 - fx) + table[r + 1, j] * fx
-            bottom = table[r + n, j] * (1 - fx) + table[r + n + 1, j] * fx
-            out[i, j] = top * (1 - fy) + bottom * fy
+        for dy in range(2):
+            for dx in range(2):
+                ix, iy = x0 + dx, y0 + dy
+                if ix < 0 or ix >= n or iy < 0 or iy >= n:
+                    continue  # only with zeros: a corner beyond the grid adds nothing
+                wgt = (fx if dx else 1 - fx) * (fy if dy else 1 - fy)
+                r = iy * n + ix
+                for j in range(c):
+                    out[i, j] += wgt * table[r, j]
     return out
 
 
@@ -217,8 +226,9 @@ class _FastMotionHead:
     :meth:`SWGMM.from_raw` (tested equal), on a ``(H·W, C)`` feature table copied once.
     """
 
-    def __init__(self, model: EgoNeMo, bev: Tensor) -> None:
+    def __init__(self, model: EgoNeMo, bev: Tensor, padding: Padding = "border") -> None:
         _, c, h, w = bev.shape
+        self.zeros = padding == "zeros"
         self.table = bev[0].permute(1, 2, 0).reshape(h * w, c).contiguous().numpy()  # (H·W, C)
         self.n = model.grid.num_cells
         self.half, self.cell = model.grid.half_extent_m, model.grid.cell_m
@@ -229,7 +239,9 @@ class _FastMotionHead:
 
     def arrays(self, xy: np.ndarray) -> tuple[np.ndarray, ...]:
         """The mixture parameters at ``xy (M, 2)`` as float64 ``(M, K)`` arrays."""
-        feats = _bilinear_rows(self.table, xy.astype(np.float32), self.n, self.half, self.cell)
+        feats = _bilinear_rows(
+            self.table, xy.astype(np.float32), self.n, self.half, self.cell, self.zeros
+        )
         h, frame_rad = self.head.split(torch.from_numpy(feats))  # (M, C'), (M,) or None
         for i, (weight_t, bias) in enumerate(self.layers):
             h = torch.addmm(bias, h, weight_t)
@@ -247,14 +259,18 @@ class _FastMotionHead:
 class LidarMoDField:
     """The MoD predicted from one scan: SWGMMs and frequency at any base-frame (x, y).
 
-    Positions outside the 20 m crop read the border features (the encoder saw nothing there);
+    Positions outside the 20 m crop read the border features (the encoder saw nothing there),
+    or with ``padding="zeros"`` zero features as the paper's model does beyond its crop;
     :meth:`contains` tells which positions are inside.
     """
 
-    def __init__(self, model: EgoNeMo, bev: Tensor) -> None:
+    def __init__(self, model: EgoNeMo, bev: Tensor, padding: Padding = "border") -> None:
         """``bev``: ``(1, C, H, W)`` features of the scan, from ``model.encode``."""
+        if padding not in ("border", "zeros"):
+            raise ValueError(f"padding must be border or zeros, not {padding!r}")
         self.model = model
         self.bev = bev
+        self.padding: Padding = padding
         self.grid: BEVGrid = model.grid
         self._frequency: Tensor | None = None
         self._fast_head: _FastMotionHead | None = None
@@ -269,13 +285,13 @@ class LidarMoDField:
         """
         if self.bev.device.type == "cpu":
             if self._fast_head is None:
-                self._fast_head = _FastMotionHead(self.model, self.bev)
+                self._fast_head = _FastMotionHead(self.model, self.bev, self.padding)
             pos = np.asarray(xy.cpu() if isinstance(xy, Tensor) else xy, dtype=np.float32)
             if pos.ndim != 2 or pos.shape[1] != 2:
                 raise ValueError(f"xy must be (M, 2), got {pos.shape}")
             return self._fast_head.query(pos)
         pos_t = _as_xy(xy, self.bev.device)
-        return self.model.motion(self.bev, pos_t[None]).reshape(len(pos_t))
+        return self.model.motion(self.bev, pos_t[None], padding=self.padding).reshape(len(pos_t))
 
     def log_prob(
         self,
@@ -324,7 +340,7 @@ class LidarMoDField:
         if self.bev.device.type != "cpu":
             return None
         if self._fast_head is None:
-            self._fast_head = _FastMotionHead(self.model, self.bev)
+            self._fast_head = _FastMotionHead(self.model, self.bev, self.padding)
         return self._fast_head.arrays(np.asarray(xy, dtype=np.float64))
 
 
@@ -360,13 +376,18 @@ class MoDEstimator:
         return cls(model, config, resolve_device(device))
 
     @torch.no_grad()
-    def estimate(self, points: npt.ArrayLike | Tensor) -> LidarMoDField:
-        """The MoD field of one scan ``(N, 3|4)`` (x, y, z[, intensity]) in its base frame."""
-        return self.estimate_batch([points])[0]
+    def estimate(
+        self, points: npt.ArrayLike | Tensor, padding: Padding = "border"
+    ) -> LidarMoDField:
+        """The MoD field of one scan ``(N, 3|4)`` (x, y, z[, intensity]) in its base frame;
+        ``padding``: what it answers outside the crop (:class:`LidarMoDField`)."""
+        return self.estimate_batch([points], padding)[0]
 
     @torch.no_grad()
-    def estimate_batch(self, scans: Sequence[npt.ArrayLike | Tensor]) -> list[LidarMoDField]:
+    def estimate_batch(
+        self, scans: Sequence[npt.ArrayLike | Tensor], padding: Padding = "border"
+    ) -> list[LidarMoDField]:
         """One field per scan, encoded in a single forward pass."""
         clouds = [_as_points(p, self.device) for p in scans]
         bev = self.model.encode(clouds)  # (B, C, H, W)
-        return [LidarMoDField(self.model, bev[i : i + 1]) for i in range(len(clouds))]
+        return [LidarMoDField(self.model, bev[i : i + 1], padding) for i in range(len(clouds))]

@@ -21,7 +21,7 @@ import torch
 from torch import Tensor, nn
 
 from egonemo.mixture import RAW_PER_COMPONENT, SWGMM
-from egonemo.model.bev import BEVGrid, bilinear_sample
+from egonemo.model.bev import BEVGrid, Padding, bilinear_sample
 from egonemo.model.frame import FRAME_CHANNELS, FRAME_VECTOR_CHANNELS, frame_angle
 
 HeadingParam = Literal["vector", "angle"]
@@ -107,9 +107,9 @@ class MotionHead(nn.Module):
         layers.append(out)
         self.mlp = nn.Sequential(*layers)
 
-    def forward(self, bev: Tensor, xy: Tensor) -> Tensor:
+    def forward(self, bev: Tensor, xy: Tensor, padding: Padding = "border") -> Tensor:
         """Raw values ``(B, M, 6K)`` for positions ``xy (B, M, 2)`` in the base frame."""
-        inputs, frame_rad = self.split(bilinear_sample(bev, xy, self.grid))  # (B, M, C)
+        inputs, frame_rad = self.split(bilinear_sample(bev, xy, self.grid, padding))  # (B, M, C)
         return mixture_raw(self.mlp(inputs), self.num_components, self.heading, frame_rad)
 
     def split(self, feats: Tensor) -> tuple[Tensor, Tensor | None]:

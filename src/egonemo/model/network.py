@@ -19,7 +19,7 @@ from torch import Tensor, nn
 from egonemo.mixture import SWGMM
 from egonemo.model.backbone import BEVBackbone
 from egonemo.model.batch import Batch
-from egonemo.model.bev import bilinear_sample
+from egonemo.model.bev import Padding, bilinear_sample
 from egonemo.model.frame import FRAME_CHANNELS, FRAME_VECTOR_CHANNELS, local_frame
 from egonemo.model.heads import FrequencyHead, MotionHead
 from egonemo.model.losses import frequency_loss, heading_bin_cross_entropy, motion_nll
@@ -158,14 +158,17 @@ class EgoNeMo(nn.Module):
         )  # (B, 7, H, W): the frame of the scans' occupancy (egonemo.model.frame)
         return torch.cat([features, local], dim=1)
 
-    def motion(self, bev: Tensor, xy: Tensor, mask: Tensor | None = None) -> SWGMM:
+    def motion(
+        self, bev: Tensor, xy: Tensor, mask: Tensor | None = None, padding: Padding = "border"
+    ) -> SWGMM:
         """Mixtures with batch shape ``(B, M)`` at positions ``xy (B, M, 2)``.
 
-        Positions where ``mask (B, M)`` is False (padding) are read at the origin instead.
+        Positions where ``mask (B, M)`` is False (padding) are read at the origin instead;
+        ``padding``: the features outside the crop (:func:`~egonemo.model.bev.bilinear_sample`).
         """
         if mask is not None:
             xy = torch.where(mask[..., None], xy, torch.zeros_like(xy))
-        raw = self.motion_head(bev, xy)  # (B, M, 6K)
+        raw = self.motion_head(bev, xy, padding)  # (B, M, 6K)
         return SWGMM.from_raw(raw, self.num_components)
 
     def frequency_logits(self, bev: Tensor) -> Tensor:

@@ -614,7 +614,8 @@ def build_tables(ctx: Context, rows: list[Row]) -> list[tables.Table]:
             "Cell-averaged NLL over the central 10 m × 10 m (nats, lower is better), its variant "
             "with the heading std fixed at 20°, and the NLL over moving samples (≥ 0.3 m/s). "
             "Site maps (NeMo-map, CLiFF-map, BFF) are fitted per place on its training "
-            "observations and exist only where there are some (Known*); CLiFF-map's density "
+            "observations (the motion samples in the crops of its training scans) and exist "
+            "only where there are some (Known*); CLiFF-map's density "
             "beyond 1 m of its locations is floored at 1e-12 as NeMo-map's evaluation does. "
             "BFF* is the Motion preset with the 2D occupancy input.",
             nll_columns([s for s in ("known_star", "test_unknown", "sit") if s in present], nll3),

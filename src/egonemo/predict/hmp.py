@@ -85,7 +85,8 @@ Decisions where the paper leaves room (each a field of :class:`HMPConfig`):
 - **Outside the map's support** (``outside_crop``). ``"fallback"`` (default) applies
   ``fallback`` where ``field.contains`` is False. ``"query"`` queries the map there anyway,
   as the paper does; what comes back is the field's own extension: ``LidarMoDField`` reads
-  the border features of the crop (the paper's network reads zero-padded ones), a
+  the border features of the crop, or zero features as the paper's network does when made
+  with ``padding="zeros"`` (``MoDEstimator.estimate(points, padding="zeros")``), a
   ``GridField`` its nearest cell. Rows with NaN still fall back.
 - **Start of a standing pedestrian** (``start``). ``"paper"`` (default): v_0 = v_obs, so a
   standing person moves off with whatever speed the noise gives. ``"stop_aware"``: a

@@ -198,18 +198,24 @@ def _bilinear_rows(
     for i in range(m):
         px = (xy[i, 0] + half_m) / cell_m - 0.5
         py = (xy[i, 1] + half_m) / cell_m - 0.5
-        if zeros:
-            px, py = min(max(px, -2.0), n + 1.0), min(max(py, -2.0), n + 1.0)
-            x0, y0 = int(np.floor(px)), int(np.floor(py))
-        else:
+        if not zeros:  # the hot path of the predictor: four corners always inside
             px, py = min(max(px, 0.0), n - 1.0), min(max(py, 0.0), n - 1.0)
             x0, y0 = min(int(np.floor(px)), n - 2), min(int(np.floor(py)), n - 2)
+            fx, fy = np.float32(px - x0), np.float32(py - y0)
+            r = y0 * n + x0
+            for j in range(c):
+                top = table[r, j] * (1 - fx) + table[r + 1, j] * fx
+                bottom = table[r + n, j] * (1 - fx) + table[r + n + 1, j] * fx
+                out[i, j] = top * (1 - fy) + bottom * fy
+            continue
+        px, py = min(max(px, -2.0), n + 1.0), min(max(py, -2.0), n + 1.0)
+        x0, y0 = int(np.floor(px)), int(np.floor(py))
         fx, fy = np.float32(px - x0), np.float32(py - y0)
         for dy in range(2):
             for dx in range(2):
                 ix, iy = x0 + dx, y0 + dy
                 if ix < 0 or ix >= n or iy < 0 or iy >= n:
-                    continue  # only with zeros: a corner beyond the grid adds nothing
+                    continue  # a corner beyond the grid adds nothing
                 wgt = (fx if dx else 1 - fx) * (fy if dy else 1 - fy)
                 r = iy * n + ix
                 for j in range(c):

@@ -123,3 +123,18 @@ def test_a_run_trains_once_and_is_reused(world: Path, tmp_path: Path) -> None:
     stamp = best.stat().st_mtime_ns
     assert train_run(spec, cfg, cache, tmp_path, ()) == best
     assert best.stat().st_mtime_ns == stamp  # reused, not retrained
+
+
+def test_sit_scenes_are_scored_by_name(world: Path, tmp_path: Path) -> None:
+    """``--sit``: a SiT dataset joins as the never-trained ``SiT`` column, scenes by name."""
+    from egonemo.benchmark.run import prepare
+    from egonemo.errors import EgonemoError
+    from tests.data.test_sit import _write_scene
+
+    _write_scene(tmp_path / "sit")
+    cfg = dataclasses.replace(quick_config(world, tmp_path / "b"), sit=str(tmp_path / "sit"))
+    ctx = prepare(dataclasses.replace(cfg, sit_scenes=("Cafeteria_1",)))
+    assert {r.sequence for r in ctx.by_split["sit"]} == {"Cafeteria_1"}
+    assert {r.sequence for r in ctx.train}.isdisjoint({"Cafeteria_1"})  # never trained on
+    with pytest.raises(EgonemoError, match="no scans"):
+        prepare(dataclasses.replace(cfg, sit_scenes=("Corridor_1",)))

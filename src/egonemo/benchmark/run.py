@@ -32,7 +32,7 @@ from egonemo import __version__
 from egonemo.benchmark import scores, tables
 from egonemo.benchmark.config import JRDB_KNOWN_STAR, ZONE_EDGES_M, BenchmarkConfig
 from egonemo.benchmark.runs import RunSpec, train_run
-from egonemo.benchmark.store import CellStore, Row, file_identity
+from egonemo.benchmark.store import CellStore, Row, file_identity, manifest_id
 from egonemo.config import atomic_write_text, config_to_dict, save_config
 from egonemo.data.records import ScanRecord
 from egonemo.data.splits import SPLITS_FILE, UNKNOWN_PARTS
@@ -83,10 +83,6 @@ class Context:
     alignment: dict[str, dict[str, np.ndarray]]
     """Known* test sequence → {training sequence: the pose of its world frame in the test
     sequence's} (real data; empty on a synthetic world)."""
-
-
-def _manifest_id(cache: Path) -> str:
-    return hashlib.sha256((cache / "manifest.json").read_bytes()).hexdigest()[:16]
 
 
 def _raw_dataset(data: Path, cache: Path) -> Path | None:
@@ -157,9 +153,9 @@ def prepare(cfg: BenchmarkConfig) -> Context:
     if cfg.site_alignment:
         names = {r.sequence for r in train}
         alignment = _read_alignment(Path(cfg.site_alignment), names)
-    data_id = _manifest_id(cache)
+    data_id = manifest_id(cache)
     if sit_cache is not None:
-        data_id += _manifest_id(sit_cache)
+        data_id += manifest_id(sit_cache)
     synthetic = _is_synthetic(raw)
     store = CellStore(out)
     return Context(
@@ -386,10 +382,9 @@ def sites(ctx: Context) -> list[Site]:
     return out
 
 
-def score_sites(ctx: Context, seed: int) -> list[Row]:
+def score_sites(ctx: Context, places: list[Site], seed: int) -> list[Row]:
     """NeMo-map, CLiFF-map and BFF fitted per place on its training observations, scored on
     that place's Known* scans; the CLiFF-maps are written to ``OUT/cliff/PLACE.csv``."""
-    places = sites(ctx)
     if not places:
         return []
     key = _key(
@@ -416,7 +411,7 @@ def _fit_and_score_sites(ctx: Context, places: list[Site], seed: int) -> list[Ro
     from egonemo.baselines.cliff_build import build_cliff_map, write_cliff_csv
     from egonemo.baselines.nemo import fit_nemo_map
     from egonemo.evaluate import score_scans, summarize
-    from egonemo.yardsticks import MOVING_MIN_SPEED_MPS
+    from egonemo.yardsticks import MOVING_MIN_SPEED_MPS, SpeedFloor
 
     per_method: dict[str, list[Any]] = {m: [] for m in SITE_MAPS}
     nemo_cfg = _nemo_cfg(ctx, seed)
@@ -445,9 +440,9 @@ def _fit_and_score_sites(ctx: Context, places: list[Site], seed: int) -> list[Ro
         moving = speed >= MOVING_MIN_SPEED_MPS
         if moving.sum() >= 2:
             bff_args = (xy, speed, heading)
-            bff = BayesianFloorField.fit(*bff_args, scores.speed_prior(speed), ctx.cfg.bff)
+            bff = BayesianFloorField.fit(*bff_args, SpeedFloor.fit(speed), ctx.cfg.bff)
             bff_moving = BayesianFloorField.fit(
-                *bff_args, scores.speed_prior(speed[moving]), ctx.cfg.bff
+                *bff_args, SpeedFloor.fit(speed[moving]), ctx.cfg.bff
             )
             fields["BFF (on-site)"] = (bff, bff_moving, None)
         for name, (world_field, moving_field, floor) in fields.items():
@@ -509,7 +504,9 @@ def _frames(
     return [scores.score_frames(method, field_of, frames, "static", **labels)]
 
 
-def score_trajectories(ctx: Context, checkpoints: dict[RunSpec, Path]) -> list[Row]:
+def score_trajectories(
+    ctx: Context, checkpoints: dict[RunSpec, Path], places: list[Site]
+) -> list[Row]:
     """CV, EgoNeMo-HMP and CLiFF-LHMP on Ours' maps per test split, and on the CLiFF-maps
     built at the Known* places (each in its test sequences' world frame, as their tracks)."""
     if ctx.raw is None:
@@ -518,7 +515,7 @@ def score_trajectories(ctx: Context, checkpoints: dict[RunSpec, Path]) -> list[R
     horizons = (6, 12) if ctx.cfg.quick else ctx.cfg.horizons
     maps = {
         site.test_sequences: ctx.out / "cliff" / f"{site.name}.csv"
-        for site in sites(ctx)
+        for site in places
         if (ctx.out / "cliff" / f"{site.name}.csv").is_file()
     }
     rows: list[Row] = []
@@ -630,7 +627,7 @@ def build_tables(ctx: Context, rows: list[Row]) -> list[tables.Table]:
                 return "Ours"
             return label_of(r)
 
-        out.append(tables.fill(t, _order(rows, existing), existing, yard))
+        out.append(tables.fill(t, _yardsticks_first(rows), existing, yard))
     if "presets" in want:
         t = tables.Table(
             "presets",
@@ -647,7 +644,7 @@ def build_tables(ctx: Context, rows: list[Row]) -> list[tables.Table]:
                 return PRESET_LABELS.get(str(r.get("preset")))
             return None
 
-        out.append(tables.fill(t, _order(rows, preset_row), preset_row, yard))
+        out.append(tables.fill(t, _yardsticks_first(rows), preset_row, yard))
     if "reduced" in want:
         t = tables.Table(
             "reduced",
@@ -663,7 +660,7 @@ def build_tables(ctx: Context, rows: list[Row]) -> list[tables.Table]:
                 return None
             return f"{PRESET_LABELS[str(r['preset'])]}, {r['training']}"
 
-        out.append(tables.fill(t, _order(rows, reduced_row), reduced_row))
+        out.append(tables.fill(t, _yardsticks_first(rows), reduced_row))
     if "zones" in want:
         for metric, what in (("nll", "NLL"), ("20", "20° NLL")):
             cols = [
@@ -698,7 +695,7 @@ def build_tables(ctx: Context, rows: list[Row]) -> list[tables.Table]:
             kind = "points" if r.get("input") == "points" else "2D occupancy"
             return f"{PRESET_LABELS[str(r['preset'])]}, {kind}"
 
-        out.append(tables.fill(t, _order(rows, input_row), input_row))
+        out.append(tables.fill(t, _yardsticks_first(rows), input_row))
     if "occlusion" in want:
         cols = [
             tables.Column(f"{factor} {b}", "static", f"{key}_{b}")
@@ -743,7 +740,7 @@ def build_tables(ctx: Context, rows: list[Row]) -> list[tables.Table]:
     return [tables.drop_empty_columns(t) for t in out if not t.is_empty()]
 
 
-def _order(rows: list[Row], label: Callable[[Row], str | None]) -> list[Row]:
+def _yardsticks_first(rows: list[Row]) -> list[Row]:
     """Rows with the yardsticks first, then in the order they came."""
     first = [r for r in rows if r["method"] in (FLOOR, CEILING)]
     return first + [r for r in rows if r["method"] not in (FLOOR, CEILING)]
@@ -777,12 +774,13 @@ def run_benchmark(cfg: BenchmarkConfig, command: str = "") -> BenchmarkResult:
     ctx = prepare(cfg)
     checkpoints = train_all(ctx)
     rows = score_runs(ctx, checkpoints)
+    places = sites(ctx)  # the site maps' places and training samples, read once
     if "existing" in cfg.tables:
         for seed in range(1 if cfg.quick else cfg.seeds):
-            rows += score_sites(ctx, seed)
+            rows += score_sites(ctx, places, seed)
     rows += score_extras(ctx, checkpoints)
     if "trajectories" in cfg.tables:
-        rows += score_trajectories(ctx, checkpoints)
+        rows += score_trajectories(ctx, checkpoints, places)
     made = build_tables(ctx, rows)
     configs = ctx.out / "configs"
     commands = [
@@ -805,7 +803,3 @@ def run_benchmark(cfg: BenchmarkConfig, command: str = "") -> BenchmarkResult:
     page = ctx.out / "benchmark.html"
     atomic_write_text(page, tables.to_html(made, title, preface, commands))
     return BenchmarkResult(md, csv_path, page, made, ctx.store.reused, ctx.store.computed)
-
-
-def finite(value: Any) -> bool:
-    return isinstance(value, (int, float)) and math.isfinite(value)

@@ -10,7 +10,6 @@ an unfinished or outdated run starts afresh.
 
 from __future__ import annotations
 
-import hashlib
 import shutil
 import subprocess
 import sys
@@ -19,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from egonemo.benchmark.config import BenchmarkConfig
+from egonemo.benchmark.store import manifest_id
 from egonemo.config import load_config, save_config
 from egonemo.demo import DEMO_MODEL
 from egonemo.errors import EgonemoError
@@ -80,10 +80,6 @@ def _val_sequences(spec: RunSpec, cfg: BenchmarkConfig) -> int:
     return 1 if cfg.quick else 2
 
 
-def _data_id(cache: Path) -> str:
-    return hashlib.sha256((cache / "manifest.json").read_bytes()).hexdigest()[:16]
-
-
 def _same_data(complete: str, stamp: str) -> bool:
     """Whether a finished run trained on this cache (a COMPLETE written before runs named
     their cache says nothing: taken as this one)."""
@@ -105,7 +101,7 @@ def train_run(
     # COMPLETE is written once training returned (a killed run has none) and names the
     # cache it trained on: a rebuilt cache retrains.
     complete = run_dir / "COMPLETE"
-    stamp = f"data {_data_id(cache)}\n"
+    stamp = f"data {manifest_id(cache)}\n"
     if (
         complete.is_file()
         and best.is_file()

@@ -33,7 +33,7 @@ from egonemo.evaluate import (
 )
 from egonemo.field import MoDField
 from egonemo.model.evaluation import paper_nll
-from egonemo.yardsticks import MOVING_MIN_SPEED_MPS, BaseFrameView, SpeedFloor
+from egonemo.yardsticks import MOVING_MIN_SPEED_MPS, BaseFrameView, gap_closed
 
 HEADING_STD_RAD = math.radians(20.0)
 
@@ -112,7 +112,7 @@ def with_gap(rows: Iterable[Row]) -> list[Row]:
         if r["method"] in (FLOOR, CEILING) or f is None or c is None or v is None or f == c:
             out.append(r)
             continue
-        out.append({**r, "gap_closed": (f - v) / (f - c)})
+        out.append({**r, "gap_closed": gap_closed(v, f, c)})
     return out
 
 
@@ -263,11 +263,6 @@ def in_base_frame(world_field: MoDField, world_T_train: np.ndarray | None) -> Fi
         return BaseFrameView(world_field, pose)
 
     return field_of
-
-
-def speed_prior(speed_mps: np.ndarray) -> SpeedFloor:
-    """A place's Gaussian speed (what BFF, which has no speed model, is given)."""
-    return SpeedFloor.fit(speed_mps)
 
 
 # --------------------------------------------------------------------------- trajectories

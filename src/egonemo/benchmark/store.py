@@ -29,6 +29,11 @@ def file_identity(path: str | Path) -> dict[str, Any]:
     return {"path": str(Path(path).resolve()), "size": st.st_size, "mtime_ns": st.st_mtime_ns}
 
 
+def manifest_id(cache: Path) -> str:
+    """What identifies a cache's content for a key: a hash of its manifest."""
+    return hashlib.sha256((Path(cache) / "manifest.json").read_bytes()).hexdigest()[:16]
+
+
 def key_hash(key: Any) -> str:
     text = json.dumps(key, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]

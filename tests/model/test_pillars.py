@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from egonemo.model.bev import BEVGrid
-from egonemo.model.pillars import FlatPoints, PillarEncoder, decorate
+from egonemo.model.pillars import FlatPoints, PillarEncoder, decorate, pillar_max
 
 GRID = BEVGrid()
 
@@ -146,3 +146,65 @@ def test_three_column_points_get_zero_intensity() -> None:
 def test_bad_cloud_shapes_are_named(shape: tuple[int, ...]) -> None:
     with pytest.raises(ValueError, match="cloud 0 must be"):
         PillarEncoder(GRID)([torch.zeros(shape)])
+
+
+def _layer_sequence(encoder: PillarEncoder, clouds: list[torch.Tensor]) -> torch.Tensor:
+    """The encoder as plain layers: Linear → BatchNorm1d → ReLU → scatter amax (torch's)."""
+    flat = FlatPoints(clouds, GRID, encoder.z_range_m)
+    h = torch.relu(encoder.norm(encoder.linear(decorate(flat, GRID))))
+    c = encoder.channels
+    canvas = h.new_zeros(flat.num_pillars, c).scatter_reduce(
+        0, flat.pillar[:, None].expand(-1, c), h, "amax", include_self=False
+    )
+    return canvas.view(len(clouds), 100, 100, c).permute(0, 3, 1, 2)
+
+
+@pytest.mark.parametrize("training", [True, False])
+def test_folded_batchnorm_equals_the_layer_sequence(training: bool) -> None:
+    # The folded BatchNorm and the max's own backward give the layers' values, the same
+    # gradients of every parameter and the same running statistics (train) as torch's
+    # BatchNorm1d + ReLU + scatter_reduce("amax").
+    gen = torch.Generator().manual_seed(8)
+    ours = PillarEncoder(GRID, channels=5, bn_momentum=0.3)
+    with torch.no_grad():
+        ours.norm.weight.normal_(generator=gen)  # negative scales too
+        ours.norm.bias.normal_(generator=gen)
+        ours.norm.running_mean.normal_(generator=gen)  # type: ignore[union-attr]
+        ours.norm.running_var.uniform_(0.5, 2.0, generator=gen)  # type: ignore[union-attr]
+    reference = PillarEncoder(GRID, channels=5, bn_momentum=0.3)
+    reference.load_state_dict(ours.state_dict())
+    ours.train(training)
+    reference.train(training)
+    clouds = [
+        torch.cat(
+            [
+                torch.rand(400, 4, generator=gen) * torch.tensor([2.0, 2.0, 2.0, 1.0]),
+                (torch.rand(200, 4, generator=gen) * 2 - 1) * torch.tensor([10.0, 10.0, 2, 1]),
+            ]
+        )
+        for _ in range(3)
+    ]
+    weights = torch.randn(3, 5, 100, 100, generator=gen)
+    out, expected = ours(clouds), _layer_sequence(reference, clouds)
+    torch.testing.assert_close(out, expected, rtol=1e-5, atol=1e-5)
+    (out * weights).sum().backward()  # type: ignore[no-untyped-call]
+    (expected * weights).sum().backward()  # type: ignore[no-untyped-call]
+    for (name, p), q in zip(ours.named_parameters(), reference.parameters(), strict=True):
+        assert p.grad is not None and q.grad is not None
+        torch.testing.assert_close(p.grad, q.grad, rtol=1e-4, atol=1e-4, msg=name)
+    for name, buffer in ours.named_buffers():
+        torch.testing.assert_close(buffer, dict(reference.named_buffers())[name], msg=name)
+    assert out.is_contiguous(memory_format=torch.channels_last)
+
+
+def test_pillar_max_gradient_goes_to_the_max_point() -> None:
+    # Pillar 0 holds points 0, 1, 3 (max at 1 in channel 0, at 3 in channel 1); pillar 2
+    # holds point 2; pillar 1 is empty and reads 0.
+    values = torch.tensor([[1.0, 5.0], [4.0, -2.0], [-3.0, -1.0], [2.0, 6.0]], requires_grad=True)
+    out = pillar_max(values, torch.tensor([0, 0, 2, 0]), 3)
+    torch.testing.assert_close(out, torch.tensor([[4.0, 6.0], [0.0, 0.0], [-3.0, -1.0]]))
+    out.backward(torch.tensor([[10.0, 20.0], [30.0, 40.0], [50.0, 60.0]]))  # type: ignore[no-untyped-call]
+    assert values.grad is not None
+    torch.testing.assert_close(
+        values.grad, torch.tensor([[0.0, 0.0], [10.0, 0.0], [50.0, 60.0], [0.0, 20.0]])
+    )

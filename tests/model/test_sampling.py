@@ -48,3 +48,26 @@ def test_cells_are_the_bev_cells_about_the_sensor() -> None:
     for seed in range(10):
         keep = grid_sampling_mask(xy, mask, 0.2, torch.Generator().manual_seed(seed))[0]
         assert keep[:2].sum() == 1 and keep[2:].sum() == 1
+
+
+def test_keys_group_like_the_three_columns() -> None:
+    # The packed int64 key must give the same (scan, cx, cy) groups as a unique over the three
+    # columns, for positions far apart and scans that share cells: the same draws then keep
+    # the same samples.
+    gen = torch.Generator().manual_seed(3)
+    xy = torch.cat([torch.rand(3, 400, 2, generator=gen) * 4 - 2, torch.full((3, 5, 2), -900.0)], 1)
+    mask = torch.rand(3, 405, generator=gen) < 0.8
+    keep = grid_sampling_mask(xy, mask, 0.2, torch.Generator().manual_seed(11))
+    cell = torch.floor(xy / 0.2).long()
+    scan = torch.arange(3)[:, None].expand(3, 405)
+    keys = torch.stack([scan, cell[..., 0], cell[..., 1]], dim=-1)[mask]
+    _, group = torch.unique(keys, dim=0, return_inverse=True)
+    rand = torch.rand(
+        keys.shape[0], generator=torch.Generator().manual_seed(11), dtype=torch.float64
+    )
+    best = torch.full((int(group.max()) + 1,), 2.0, dtype=torch.float64)
+    best = best.scatter_reduce(0, group, rand, "amin")
+    expected = torch.zeros_like(mask)
+    expected[mask] = rand == best[group]
+    assert torch.equal(keep, expected)
+    assert int(keep.sum()) == int(group.max()) + 1

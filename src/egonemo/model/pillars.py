@@ -12,11 +12,28 @@ then Linear (no bias) → BatchNorm over the real points of the batch → ReLU, 
 the points of each pillar (``scatter_reduce("amax")``, exact in any order). Empty pillars
 read 0, which is also the smallest value a ReLU feature can take. Written by hand because the
 libraries that do this (spconv, mmcv, torch_scatter) need compiled extensions.
+
+How it is computed (the same function, a quarter of the time of the plain layer sequence on a
+CPU, where these per-point ops were most of a lean training step; ``benchmarks/RESULTS.md``):
+
+- BatchNorm is folded into the linear layer. Its batch statistics are those of ``W f`` over
+  the points, i.e. ``W μ_f`` and ``diag(W Σ_f Wᵀ)`` from the 9 × 9 moments of the features, so
+  no (N, C) tensor is normalised; one ``addmm`` gives the normalised features. The running
+  statistics are updated as ``BatchNorm1d`` does (unbiased variance, the same momentum).
+- ReLU is monotone, so the max over a pillar of ReLU(y) is ReLU of the max of y: it runs on
+  the (B·H·W, C) canvas instead of the (N, C) points.
+- The max's backward (:class:`PillarMax`) sends each pillar's gradient to the point that holds
+  the max: one gather and one compare, instead of torch's general ``amax`` backward, which
+  also counts and splits ties. Points that tie exactly (duplicates) each get the full
+  gradient; the forward values are unchanged.
+- The pillar encoder runs in float32 whatever the autocast (the statistics need it), and its
+  output keeps the canvas' channels-last layout (no copy to NCHW and back).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import torch
 import torch.nn.functional as F
@@ -125,13 +142,75 @@ class PillarEncoder(nn.Module):
         self.norm = PointBatchNorm(channels, eps=bn_eps, momentum=bn_momentum)
 
     def forward(self, clouds: Sequence[Tensor]) -> Tensor:
-        """``clouds``: B tensors ``(N_b, 3|4)`` in the base frame → ``(B, C, H, W)``."""
+        """``clouds``: B tensors ``(N_b, 3|4)`` in the base frame → ``(B, C, H, W)``.
+
+        The result is channels-last in memory (``(B, H, W, C)`` strides), as the backbone
+        wants it; call ``.contiguous()`` for the default layout.
+        """
         flat = FlatPoints(clouds, self.grid, self.z_range_m)
         feats = decorate(flat, self.grid)  # (N, 9)
-        h = F.relu(self.norm(self.linear(feats)))  # (N, C); BN sees real points only
-        canvas = h.new_zeros(flat.num_pillars, self.channels)  # (B·H·W, C)
-        canvas = canvas.scatter_reduce(
-            0, flat.pillar[:, None].expand(-1, self.channels), h, "amax", include_self=False
-        )
+        with torch.autocast(feats.device.type, enabled=False):
+            y = self.normalized(feats.float())  # (N, C) = BN(linear(f)); BN sees real points only
+            canvas = F.relu(pillar_max(y, flat.pillar, flat.num_pillars))  # (B·H·W, C)
         n = self.grid.num_cells
-        return canvas.view(flat.batch_size, n, n, self.channels).permute(0, 3, 1, 2).contiguous()
+        return canvas.view(flat.batch_size, n, n, self.channels).permute(0, 3, 1, 2)
+
+    def normalized(self, feats: Tensor) -> Tensor:
+        """``BatchNorm1d(Linear(feats))`` for ``feats (N, 9)``, as one ``addmm`` (module doc).
+
+        In training mode with at least two points the batch statistics are used and the running
+        ones updated; otherwise the running ones (:class:`PointBatchNorm`'s rule).
+        """
+        w, bn = self.linear.weight, self.norm  # (C, 9)
+        n = feats.shape[0]
+        if bn.training and n >= 2:
+            mean_f = feats.mean(dim=0)  # (9,)
+            centred = feats - mean_f
+            cov = centred.T @ centred / n  # (9, 9), biased as BatchNorm normalises
+            mean = w @ mean_f  # (C,)
+            var = ((w @ cov) * w).sum(dim=1)  # (C,) = diag(W Σ Wᵀ)
+            if bn.track_running_stats:
+                assert bn.running_mean is not None and bn.running_var is not None
+                assert bn.num_batches_tracked is not None
+                with torch.no_grad():
+                    bn.num_batches_tracked.add_(1)
+                    m = (
+                        bn.momentum
+                        if bn.momentum is not None
+                        else 1 / float(bn.num_batches_tracked)
+                    )
+                    bn.running_mean.lerp_(mean.detach(), m)
+                    bn.running_var.lerp_(var.detach() * (n / (n - 1)), m)
+        else:
+            assert bn.running_mean is not None and bn.running_var is not None
+            mean, var = bn.running_mean, bn.running_var
+        scale = bn.weight / torch.sqrt(var + bn.eps)  # (C,)
+        return torch.addmm(bn.bias - scale * mean, feats, (w * scale[:, None]).T)
+
+
+class PillarMax(torch.autograd.Function):
+    """Per-pillar, per-channel max of point features; the gradient goes to the max's point."""
+
+    @staticmethod
+    def forward(ctx: Any, values: Tensor, pillar: Tensor, num_pillars: int) -> Tensor:
+        """``values (N, C)``, ``pillar (N,)`` the pillar of each row → ``(num_pillars, C)``, 0
+        where a pillar has no point."""
+        canvas = values.new_zeros(num_pillars, values.shape[1])
+        index = pillar[:, None].expand(-1, values.shape[1])
+        canvas.scatter_reduce_(0, index, values, "amax", include_self=False)
+        ctx.save_for_backward(values, pillar, canvas)
+        return canvas
+
+    @staticmethod
+    def backward(ctx: Any, grad: Tensor) -> tuple[Tensor, None, None]:
+        values, pillar, canvas = ctx.saved_tensors
+        # Whole rows (index_select) rather than an element-wise gather: several times faster.
+        rows = grad.contiguous().index_select(0, pillar)  # (N, C) each point's pillar gradient
+        lost = values != canvas.index_select(0, pillar)  # the point does not hold the max
+        return rows.masked_fill_(lost, 0.0), None, None
+
+
+def pillar_max(values: Tensor, pillar: Tensor, num_pillars: int) -> Tensor:
+    """``values (N, C)`` reduced by max over the points of each of ``num_pillars`` pillars."""
+    out: Tensor = PillarMax.apply(values, pillar, num_pillars)  # type: ignore[no-untyped-call]
+    return out

@@ -1,7 +1,8 @@
 """Training throughput of the EgoNeMo network on this CPU, against its fp32 GEMM floor.
 
     PYTHONPATH=src python benchmarks/bench_train.py [--models paper paper-bf16 demo-v1 demo-fp32
-        demo] [--threads 1 2] [--batch 8] [--steps 6] [--cache CACHE_DIR] [--compile] [--profile]
+        demo demo-lean] [--threads 1 2] [--batch 8] [--steps 6] [--cache CACHE_DIR] [--compile]
+        [--profile]
 
 One training step is what ``EgoNeMoModule.training_step`` plus Lightning's optimiser loop do:
 ``zero_grad``, ``EgoNeMo.forward`` (model in train mode), ``EgoNeMo.compute_losses`` (motion
@@ -16,6 +17,8 @@ the training runs: ``experiment.model.motion_head.heading_aux_bins=8`` and
   4-block backbone 32-64-64-64 with layers 1-2-2-2 and 16 up channels, stride 8, receptive
   field 45 cells; ``precision: auto``, i.e. bfloat16 where the CPU multiplies it natively);
   ``demo-fp32`` and ``demo-bf16`` the same in float32 and in bfloat16 whatever the CPU;
+  ``demo-lean`` is ``demo-fp32`` with ``model.backbone.output_stride=2`` (the pyramid and the
+  frequency head at 0.4 m, features upsampled to the 0.2 m grid);
 * ``demo-v1``: the demo's earlier network (3 blocks 32-64-64 of 2 convs, 32 up channels),
   float32.
 
@@ -85,6 +88,9 @@ DEMO_V1 = (
     "experiment.model.backbone.up_channels=32",
 )
 
+#: The demo's network with the lean CPU option: the pyramid and the frequency head at 0.4 m.
+DEMO_LEAN = (*DEMO_FP32, "experiment.model.backbone.output_stride=2")
+
 MODELS: dict[str, tuple[str, ...]] = {
     "paper": (),
     "paper-bf16": ("experiment.model.precision=bfloat16",),
@@ -92,6 +98,7 @@ MODELS: dict[str, tuple[str, ...]] = {
     "demo-fp32": DEMO_FP32,
     "demo-bf16": DEMO_BF16,
     "demo": DEMO_MODEL,
+    "demo-lean": DEMO_LEAN,
 }
 """Model name → ``--set`` overrides on top of the preset (plus :data:`HEADING_AUX`)."""
 

@@ -8,7 +8,7 @@ from torch import nn
 
 from egonemo.mixture import SWGMM
 from egonemo.model.backbone import BEVBackbone, backbone_receptive_field, backbone_receptive_field_m
-from egonemo.model.bev import BEVGrid
+from egonemo.model.bev import BEVGrid, bilinear_sample
 from egonemo.model.heads import FrequencyHead, MotionHead, mixture_raw
 from egonemo.model.occupancy import OccupancyEncoder, estimate_floor_z, occupancy_image
 
@@ -109,3 +109,63 @@ def test_floor_estimate_and_occupancy_band() -> None:
     assert image[0].sum() == 1  # not the floor, not the ceiling
     assert image[1].sum() == 0
     assert OccupancyEncoder((4, 6))(image).shape == (2, 6, 100, 100)
+
+
+def _fine_centres_in(coarse: BEVGrid, fine: BEVGrid) -> torch.Tensor:
+    """(1, n·n, 2) the fine grid's cell centres, row-major [iy, ix] (to read the coarse map)."""
+    return fine.centres_xy().reshape(1, -1, 2)
+
+
+def test_lean_backbone_upsamples_its_half_resolution_map_bilinearly() -> None:
+    # output_stride = 2: the fused map is at 0.4 m (50 × 50); the output is that map read
+    # bilinearly at the 0.2 m cell centres, which bilinear_sample on a 0.4 m grid gives
+    # independently of torch's interpolate.
+    torch.manual_seed(1)
+    net = BEVBackbone(
+        3, block_channels=(4, 4, 4, 4), block_layers=(1, 1, 1, 1), up_channels=4, output_stride=2
+    ).eval()
+    fused: list[torch.Tensor] = []
+    net.fuse.register_forward_hook(lambda _m, _i, out: fused.append(out))
+    out = net(torch.randn(1, 3, 100, 100))
+    assert out.shape == (1, 64, 100, 100)
+    assert fused[0].shape == (1, 64, 56, 56)  # 100 padded to 112 (stride 16), halved
+    coarse = fused[0][..., :50, :50]
+    expected = bilinear_sample(
+        coarse, _fine_centres_in(BEVGrid(cell_m=0.4), GRID), BEVGrid(cell_m=0.4)
+    )
+    assert torch.allclose(out[0].permute(1, 2, 0).reshape(-1, 64), expected[0], atol=1e-5)
+
+
+def test_lean_receptive_field_matches_the_gradient_support() -> None:
+    # The coarsest path starts with a stride-2 conv: (1, 2, 2) → 39 cells for one cell of the
+    # 0.4 m map. Output cell 48 blends 0.4 m cells 23 and 24 (48 / 2 - 0.25 = 23.75), which
+    # the ×4 transposed conv takes from two different stride-8 cells (23 // 4 = 5, 24 // 4 =
+    # 6), 8 input cells apart: 39 + 8.
+    torch.manual_seed(5)
+    net = BEVBackbone(
+        3, block_channels=(6, 6, 6), block_layers=(1, 2, 2), up_channels=6, output_stride=2
+    ).eval()
+    x = torch.rand(1, 3, 96, 96, requires_grad=True)
+    net(x)[0, :, 48, 48].sum().backward()  # type: ignore[no-untyped-call]
+    assert x.grad is not None
+    cols = (x.grad[0].abs().sum(dim=(0, 1)) > 0).nonzero().flatten()
+    assert backbone_receptive_field((1, 2, 2), output_stride=2) == 39
+    assert int(cols.max() - cols.min() + 1) == 39 + 8
+    assert backbone_receptive_field_m((1, 2, 2), 0.2, output_stride=2) == pytest.approx(7.8)
+
+
+def test_lean_frequency_head_runs_at_half_resolution() -> None:
+    # Features constant over 2 × 2 cells average back to the coarse map exactly; the logits
+    # are the stride-1 CNN's on that coarse map, read bilinearly at the fine cell centres.
+    torch.manual_seed(2)
+    lean = FrequencyHead(in_channels=4, channels=(8, 8, 8), stride=2).eval()
+    coarse_in = torch.randn(1, 4, 50, 50)
+    fine_in = coarse_in.repeat_interleave(2, dim=2).repeat_interleave(2, dim=3)
+    logits = lean(fine_in)
+    assert logits.shape == (1, 100, 100)
+    coarse_logits = lean.cnn(coarse_in)  # (1, 1, 50, 50)
+    grid = BEVGrid(cell_m=0.4)
+    expected = bilinear_sample(coarse_logits, _fine_centres_in(grid, GRID), grid)
+    assert torch.allclose(logits.reshape(-1), expected.reshape(-1), atol=1e-5)
+    with pytest.raises(ValueError, match="stride must be 1 or 2"):
+        FrequencyHead(in_channels=4, stride=4)

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 
@@ -124,3 +125,27 @@ def test_batch_from_flat_matches_collate() -> None:
     assert all(torch.equal(a, b) for a, b in zip(flat.points, ref.points, strict=True))
     for name in ("motion_xy", "motion_speed_mps", "motion_heading_rad", "motion_mask"):
         assert torch.equal(getattr(flat, name), getattr(ref, name)), name
+
+
+@pytest.mark.parametrize("input", ["points", "occupancy"])
+def test_lean_model_trains_and_reads_the_full_grid(
+    input: str, make_config: Callable[..., EgoNeMoConfig]
+) -> None:
+    # output_stride = 2: the features and logits the heads and losses see are on the 0.2 m
+    # grid, the convolutions at 0.4 m, and a training step has finite gradients everywhere.
+    cfg = make_config("motion-gs-freq-pni", input)
+    bb = dataclasses.replace(cfg.model.backbone, output_stride=2)
+    model = EgoNeMo(dataclasses.replace(cfg.model, backbone=bb))
+    gen = torch.Generator().manual_seed(1)
+    batch = collate([_scan(gen, 40), _scan(gen, 3)])
+    out = model(batch)
+    assert out.bev.shape == (2, 8, 100, 100)
+    assert out.frequency_logits is not None and out.frequency_logits.shape == (2, 100, 100)
+    losses = model.training_losses(batch, cfg.loss, gen)
+    losses.total.backward()  # type: ignore[no-untyped-call]
+    grads = [p.grad for p in model.parameters() if p.requires_grad]
+    assert all(g is not None and torch.isfinite(g).all() for g in grads)
+    # A lean BEV map is smooth at 0.2 m: each 0.2 m cell is a blend of 0.4 m cells, so the
+    # map has no more independent rows than the 50 coarse ones.
+    rows = out.bev[0, 0]
+    assert torch.linalg.matrix_rank(rows.double(), tol=1e-6) <= 50

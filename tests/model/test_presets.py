@@ -67,6 +67,8 @@ def test_overrides_and_errors() -> None:
         load_config(EgoNeMoConfig, overrides=["loss.frequency=focal"])
     with pytest.raises(ConfigError, match="frequency_head"):
         load_config(EgoNeMoConfig, overrides=["model.frequency_head=null"])
+    with pytest.raises(ConfigError, match=r"output_stride=3: expected 1 or 2"):
+        load_config(EgoNeMoConfig, overrides=["model.backbone.output_stride=3"])
     with pytest.raises(ValueError, match="unknown preset"):
         preset("ours")
     with pytest.raises(ValueError, match="unknown input"):

@@ -128,6 +128,10 @@ class FrequencyHead(nn.Module):
     The paper's CNN has channels [128, 64, 64] and kernels [3, 3, 1] with two BatchNorm layers
     between its layers. Read here as three convs of those widths, BatchNorm + ReLU after the
     first two and ReLU after the third, then a 1×1 projection to the single logit.
+
+    ``stride = 2`` (with the backbone's lean ``output_stride = 2``) runs the CNN on the features
+    averaged over 2 × 2 cells and upsamples the logits bilinearly back to ``(H, W)``: a quarter
+    of the cost, at the resolution the backbone computed its features anyway.
     """
 
     def __init__(
@@ -136,10 +140,14 @@ class FrequencyHead(nn.Module):
         channels: Sequence[int] = (128, 64, 64),
         kernels: Sequence[int] = (3, 3, 1),
         bn_momentum: float = 0.01,
+        stride: int = 1,
     ) -> None:
         super().__init__()
         if len(channels) != len(kernels) or not channels:
             raise ValueError("frequency head: channels and kernels need one entry per layer")
+        if stride not in (1, 2):
+            raise ValueError(f"frequency head: stride must be 1 or 2, not {stride}")
+        self.stride = stride
         layers: list[nn.Module] = []
         c = in_channels
         for i, (width, k) in enumerate(zip(channels, kernels, strict=True)):
@@ -154,4 +162,12 @@ class FrequencyHead(nn.Module):
 
     def forward(self, bev: Tensor) -> Tensor:
         """Logits ``(B, H, W)``."""
-        return self.cnn(bev)[:, 0]  # type: ignore[no-any-return]
+        if self.stride == 1:
+            return self.cnn(bev)[:, 0]  # type: ignore[no-any-return]
+        h, w = bev.shape[-2:]
+        s = self.stride
+        coarse = nn.functional.avg_pool2d(bev, s, ceil_mode=True)  # (B, C, ⌈H/s⌉, ⌈W/s⌉)
+        logits = nn.functional.interpolate(
+            self.cnn(coarse), scale_factor=s, mode="bilinear", align_corners=False
+        )
+        return logits[:, 0, :h, :w]

@@ -85,6 +85,7 @@ class EgoNeMo(nn.Module):
             bb.up_channels,
             bb.out_channels,
             bb.bn_momentum,
+            bb.output_stride,
         )
         mh = cfg.motion_head
         self.feature_channels = bb.out_channels
@@ -107,7 +108,9 @@ class EgoNeMo(nn.Module):
         )
         fh = cfg.frequency_head
         self.frequency_head = (
-            None if fh is None else FrequencyHead(bb.out_channels, fh.channels, fh.kernels)
+            None
+            if fh is None
+            else FrequencyHead(bb.out_channels, fh.channels, fh.kernels, stride=bb.output_stride)
         )
         # The convolutions run channels-last (NHWC), oneDNN's fast layout on CPUs; the values,
         # the state dict and the outputs are the same as in the default layout.

@@ -88,9 +88,16 @@ class BackboneConfig:
     """Width of the BEV feature map z (the paper's 64)."""
     bn_momentum: float = 0.01
     """BatchNorm momentum of the backbone."""
+    output_stride: int = 1
+    """1: the pyramid starts at the BEV resolution (0.2 m). 2 (a lean CPU option, not the
+    paper's): it starts at 0.4 m, its fused features are upsampled bilinearly to the 0.2 m grid
+    for the motion head, and the frequency head runs at 0.4 m with its logits upsampled; the
+    convolutions cost about a quarter."""
 
     def __post_init__(self) -> None:
         check_numbers("model.backbone.block_channels", self.block_channels, at_least=1)
+        if self.output_stride not in (1, 2):
+            raise ConfigError(f"model.backbone.output_stride={self.output_stride}: expected 1 or 2")
         check_numbers("model.backbone.block_layers", self.block_layers, non_empty=True, at_least=1)
         if len(self.block_channels) != len(self.block_layers):
             raise ConfigError(

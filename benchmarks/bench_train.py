@@ -1,7 +1,7 @@
 """Training throughput of the EgoNeMo network on this CPU, against its fp32 GEMM floor.
 
-    PYTHONPATH=src python benchmarks/bench_train.py [--models paper paper-bf16 demo-v1 demo-fp32
-        demo demo-lean] [--threads 1 2] [--batch 8] [--steps 6] [--cache CACHE_DIR] [--compile]
+    PYTHONPATH=src python benchmarks/bench_train.py [--models paper paper-bf16 demo-v1 demo-full
+        demo-fp32 demo] [--threads 1 2] [--batch 8] [--steps 6] [--cache CACHE_DIR] [--compile]
         [--profile]
 
 One training step is what ``EgoNeMoModule.training_step`` plus Lightning's optimiser loop do:
@@ -14,13 +14,13 @@ the training runs: ``experiment.model.motion_head.heading_aux_bins=8`` and
 * ``paper``: the preset's full-size defaults (backbone 64-128-256, layers 3-5-5), float32;
   ``paper-bf16`` the same with ``model.precision=bfloat16``;
 * ``demo``: with ``egonemo.demo.DEMO_MODEL``, the demo's narrow network and CPU recipe (a
-  4-block backbone 32-64-64-64 with layers 1-2-2-2 and 16 up channels, stride 8, receptive
-  field 45 cells; ``precision: auto``, i.e. bfloat16 where the CPU multiplies it natively);
-  ``demo-fp32`` and ``demo-bf16`` the same in float32 and in bfloat16 whatever the CPU;
-  ``demo-lean`` is ``demo-fp32`` with ``model.backbone.output_stride=2`` (the pyramid and the
-  frequency head at 0.4 m, features upsampled to the 0.2 m grid);
-* ``demo-v1``: the demo's earlier network (3 blocks 32-64-64 of 2 convs, 32 up channels),
-  float32.
+  4-block backbone 32-64-64-64 with layers 1-2-2-2 and 16 up channels, stride 8, run at 0.4 m
+  with ``model.backbone.output_stride=2``; ``precision: auto``, i.e. bfloat16 where the CPU
+  multiplies it natively); ``demo-fp32`` and ``demo-bf16`` the same in float32 and in bfloat16
+  whatever the CPU; ``demo-full`` is ``demo-fp32`` at the full 0.2 m resolution
+  (``output_stride=1``, the demo's network until session 6);
+* ``demo-v1``: the demo's earlier network (3 blocks 32-64-64 of 2 convs, 32 up channels, full
+  resolution), float32.
 
 Every model's convolutions run channels-last (``EgoNeMo`` sets it).
 
@@ -80,25 +80,25 @@ HEADING_AUX = (
 DEMO_FP32 = (*DEMO_MODEL, "experiment.model.precision=float32")
 DEMO_BF16 = (*DEMO_MODEL, "experiment.model.precision=bfloat16")
 
+#: The demo's network at the full 0.2 m resolution (the demo's until session 6), float32.
+DEMO_FULL = (*DEMO_FP32, "experiment.model.backbone.output_stride=1")
+
 #: The demo's earlier network: 3 blocks of 2 convs (32-64-64, 32 up channels), float32.
 DEMO_V1 = (
-    *DEMO_FP32,
+    *DEMO_FULL,
     "experiment.model.backbone.block_channels=[32, 64, 64]",
     "experiment.model.backbone.block_layers=[2, 2, 2]",
     "experiment.model.backbone.up_channels=32",
 )
 
-#: The demo's network with the lean CPU option: the pyramid and the frequency head at 0.4 m.
-DEMO_LEAN = (*DEMO_FP32, "experiment.model.backbone.output_stride=2")
-
 MODELS: dict[str, tuple[str, ...]] = {
     "paper": (),
     "paper-bf16": ("experiment.model.precision=bfloat16",),
     "demo-v1": DEMO_V1,
+    "demo-full": DEMO_FULL,
     "demo-fp32": DEMO_FP32,
     "demo-bf16": DEMO_BF16,
     "demo": DEMO_MODEL,
-    "demo-lean": DEMO_LEAN,
 }
 """Model name → ``--set`` overrides on top of the preset (plus :data:`HEADING_AUX`)."""
 
@@ -333,19 +333,20 @@ def cpu_name() -> str:
 def print_models(configs: dict[str, EgoNeMoConfig], models: dict[str, EgoNeMo]) -> None:
     print(
         "| model | parameters | pillars | backbone channels | layers | up / out | "
-        "receptive field | frequency head |"
+        "receptive field | resolution | frequency head |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     for name, cfg in configs.items():
         m = cfg.model
         bb = m.backbone
         params = sum(p.numel() for p in models[name].parameters())
-        rf = backbone_receptive_field(bb.block_layers)
+        rf = backbone_receptive_field(bb.block_layers, bb.output_stride)
         fh = m.frequency_head
         print(
             f"| {name} | {params / 1e6:.3f} M | {m.pillars.channels} | "
             f"{'-'.join(map(str, bb.block_channels))} | {'-'.join(map(str, bb.block_layers))} | "
             f"{bb.up_channels} / {bb.out_channels} | {rf} cells = {rf * m.grid.cell_m:.1f} m | "
+            f"{bb.output_stride * m.grid.cell_m:.1f} m | "
             f"{'-'.join(map(str, fh.channels)) if fh else 'none'} |"
         )
 

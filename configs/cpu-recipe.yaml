@@ -55,6 +55,11 @@ experiment:
       out_channels: 32
       # BatchNorm momentum of the backbone.
       bn_momentum: 0.1
+      # 1: the pyramid starts at the BEV resolution (0.2 m). 2 (a lean CPU option, not the
+      # paper's): it starts at 0.4 m, its fused features are upsampled bilinearly to the 0.2 m grid
+      # for the motion head, and the frequency head runs at 0.4 m with its logits upsampled; the
+      # convolutions cost about a quarter.
+      output_stride: 2
     # The motion head.
     motion_head:
       # Hidden widths, ReLU after each (the paper's [128, 64]).
@@ -111,7 +116,7 @@ experiment:
     # Scans per batch.
     batch_size: 8
     # Training epochs.
-    epochs: 5
+    epochs: 8
     # Learning rate over the run: ``constant`` (the paper states no schedule) or ``cosine``
     # decay to ``lr_final_fraction · lr`` at the last step.
     schedule: cosine
@@ -128,6 +133,9 @@ experiment:
     frame_stride: 20
     # Rotate each training scan and its targets by a random yaw about the sensor.
     random_azimuth_rotation: true
+    # Train only on these sequences of the cache's train split (empty: on all of them); the
+    # paper's reduced-data "fewer locations" trains on the known test set's places only.
+    train_sequences: []
 # Data, output folder and Lightning settings.
 run:
   # A raw dataset folder (JRDB layout, e.g. written by ``egonemo simulate``) or a cache

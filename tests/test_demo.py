@@ -34,7 +34,7 @@ def test_quick_demo_beats_the_reference_on_unknown_locations(
     rows = {}
     for line in md.splitlines():
         cells = [c.strip() for c in line.strip("|").split("|")]
-        if len(cells) == 9 and cells[0] == "test_unknown":
+        if len(cells) == 9 and cells[0] == "test_unknown_families":  # cafés and doorways
             rows[cells[1]] = cells[2:]
     methods = {"position-agnostic reference", "ours", "motion"}
     assert methods | {FLOOR, CEILING} == set(rows)
@@ -62,11 +62,14 @@ def test_committed_cpu_recipe_is_the_demos() -> None:
     from pathlib import Path
 
     from egonemo.config import load_config
-    from egonemo.demo import DEMO_MODEL
+    from egonemo.demo import DEMO_MODEL, FULL
     from egonemo.train.run import TrainConfig, resolve_train_config
 
     committed = load_config(TrainConfig, Path(__file__).parents[1] / "configs" / "cpu-recipe.yaml")
     demo = resolve_train_config(
-        "motion-gs-freq-pni", "points", None, [*DEMO_MODEL, "experiment.optim.epochs=5"]
+        "motion-gs-freq-pni",
+        "points",
+        None,
+        [*DEMO_MODEL, f"experiment.optim.epochs={FULL.epochs}"],
     )
     assert committed.experiment == demo.experiment

@@ -46,7 +46,7 @@ class DemoConfig:
     workers: int = 2
     """Processes for simulating and preprocessing."""
     epochs: int | None = None
-    """Training epochs per model (default: 5)."""
+    """Training epochs per model (default: 8, the quick demo 5)."""
     device: str = "auto"
     """Device for estimation: auto, cpu, cuda."""
 
@@ -72,17 +72,19 @@ class DemoProfile(NamedTuple):
 # memorises them).
 QUICK_FAMILIES = ("corridor", "junction", "lobby", "cafe", "plaza", "doorway")
 QUICK = DemoProfile(12, 2, 16.0, 0.4, 30, 5, (6, 12))
-FULL = DemoProfile(80, 2, 16.0, 0.2986, 45, 5, (12, 24))
+FULL = DemoProfile(80, 2, 16.0, 0.2986, 45, 8, (12, 24))
 
 #: Narrower than the paper's network (documented in the report) so training fits on a CPU: a
 #: 4-block backbone down to stride 8 (9 m receptive field, fewer FLOPs than 3 blocks of 2
-#: convs), bfloat16 convolutions where the CPU multiplies bfloat16 natively (``precision: auto``),
-#: and the training recipe of docs/model.md ("Learning
-#: heading"): vector headings, the auxiliary heading loss, warm-up and cosine decay.
+#: convs) that runs at 0.4 m (``output_stride=2``: 3.4× fewer FLOPs, the same accuracy at
+#: the same steps, so 2–3× the steps in the same time), bfloat16 convolutions where the CPU
+#: multiplies bfloat16 natively (``precision: auto``), and the training recipe of docs/model.md
+#: ("Learning heading"): vector headings, the auxiliary heading loss, warm-up and cosine decay.
 DEMO_MODEL = (
     "experiment.model.pillars.channels=32",
     "experiment.model.backbone.block_channels=[32, 64, 64, 64]",
     "experiment.model.backbone.block_layers=[1, 2, 2, 2]",
+    "experiment.model.backbone.output_stride=2",
     "experiment.model.backbone.up_channels=16",
     "experiment.model.backbone.out_channels=32",
     "experiment.model.frequency_head.channels=[32, 32, 32]",
@@ -186,17 +188,22 @@ def train_models(cfg: DemoConfig, profile: DemoProfile, out: Path, cache: Path) 
         )
         config_file = out / "configs" / f"train-{name}.yaml"
         changed = _write_if_changed(config_file, train_cfg)
-        best = run_dir / "checkpoints" / "best.ckpt"
-        if not changed and best.is_file():
-            print(f"{name}: {best} is current; reusing it")
+        # The demo scores the run's final weights (the end of the cosine decay), not best.ckpt:
+        # its 2 held-out sequences swing the validation NLL by ±0.1 nat from epoch to epoch,
+        # more than the model gains over several epochs (docs/model.md, "Which checkpoint").
+        final = run_dir / "checkpoints" / "last.ckpt"
+        stamp = run_dir / ".demo-complete"  # written once the training finished
+        if not changed and final.is_file() and stamp.is_file():
+            print(f"{name}: {final} is current; reusing it")
         else:
             if run_dir.exists():
                 shutil.rmtree(run_dir)
             print(f"training {name} ({preset_name}), {epochs} epochs")
             result = train(train_cfg)
-            if result.best_checkpoint is None:
-                raise EgonemoError(f"training {name} wrote no best checkpoint")
-        checkpoints[name] = best
+            if result.last_checkpoint != final or not final.is_file():
+                raise EgonemoError(f"training {name} wrote no final checkpoint {final}")
+            stamp.write_text(f"{result.steps} steps\n")
+        checkpoints[name] = final
     return checkpoints
 
 
@@ -243,6 +250,7 @@ def run_demo(cfg: DemoConfig) -> DemoResult:
     """All six stages; returns where the report is and the numbers in it."""
     import torch
 
+    from egonemo.data.splits import UNKNOWN_PARTS
     from egonemo.datasets import ensure_cache
     from egonemo.evaluate import EvaluateConfig, evaluate
     from egonemo.model.estimator import MoDEstimator
@@ -266,10 +274,14 @@ def run_demo(cfg: DemoConfig) -> DemoResult:
     checkpoints = train_models(cfg, profile, out, cache)
 
     stage("evaluate: the paper's NLLs on known and unknown locations")
+    # The two parts of test_unknown, not the pooled split as well (every unknown scan once),
+    # and every second scan: the scoring then takes about a minute, not three.
     eval_cfg = EvaluateConfig(
         checkpoints=tuple(str(p) for p in checkpoints.values()),
         names=tuple(checkpoints),
         data=str(cache),
+        splits=("test_known", *UNKNOWN_PARTS),
+        scan_every=2,
         device=cfg.device,
         seed=cfg.seed,
     )

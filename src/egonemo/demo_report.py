@@ -166,12 +166,14 @@ def write_report(
     )
     rep.paragraph(
         "Each map is estimated from one scan alone. The networks are narrower than the paper's "
-        f"and trained for {cfg.epochs or profile.epochs} epochs at a learning rate of 5e-3 "
+        "and run their convolutions at 0.4 m (features upsampled to the 0.2 m grid), and they "
+        f"are trained for {cfg.epochs or profile.epochs} epochs at a learning rate of 5e-3 "
         "with warm-up and cosine decay (the paper: 100 epochs at 1e-3) so that the demo runs "
         "on a laptop CPU, with the CPU recipe of docs/model.md: mean headings from 2-vectors, "
         "an auxiliary heading-bin loss, bfloat16 convolutions where the CPU has bfloat16 "
         "instructions (deviations from the paper that "
-        "help the motion head learn direction in few steps). The paper's full-size presets are "
+        "help the motion head learn direction in few steps). Each model is scored with its "
+        "final weights (`last.ckpt`). The paper's full-size presets are "
         "`egonemo train --preset ...` without the overrides in the configs below."
     )
 
@@ -179,7 +181,8 @@ def write_report(
     rep.paragraph(
         "Per scan, the NLL of the motion samples recorded around it is averaged within 0.5 m "
         "cells of the central 10 m × 10 m and then over cells; the table gives the mean over "
-        'scans (standard deviation over scans in brackets). "20° var" fixes every '
+        "every second scan of each split (neighbouring scans see the same people from nearby "
+        'poses; standard deviation over scans in brackets). "20° var" fixes every '
         "component's heading standard deviation at 20° and its correlation at 0. The moving "
         "columns score only samples at least 0.3 m/s fast, so that standing people do not "
         "decide the result. The floor is a Gaussian speed fitted on training motion times a "
@@ -191,7 +194,8 @@ def write_report(
         "aligned (1 m cells with at least 5 moving samples whose headings have a mean resultant "
         "length of at least 0.8; the median over scans). `test_unknown_families` are locations of "
         "families never used in training, `test_unknown_locations` new places of trained "
-        "families; `test_unknown` is both."
+        "families (the demo scores these two parts; `egonemo evaluate` also scores the pooled "
+        "`test_unknown`, which is both)."
     )
     rep.table(list(TABLE_HEADER), [table_cells(r) for r in nll_rows])
 

@@ -48,7 +48,7 @@ def test_quick_demo_beats_the_reference_on_unknown_locations(
     assert rows[CEILING][0] == "–" and math.isfinite(number(rows[CEILING][2]))
     assert number(rows[CEILING][2]) < number(rows[FLOOR][2])  # moving NLL: ceiling below floor
     # On moving samples (standing people do not decide it), Ours beats one mixture for all
-    # positions even after the quick demo's few steps (2.31 vs 2.53 in float32 on an AVX2 CPU).
+    # positions at the held-out families even after the quick demo's few steps.
     assert number(rows["ours"][2]) < number(rows["position-agnostic reference"][2])
     # ADE/FDE table has the three predictors with finite numbers.
     for method in ("hmp", "cliff-lhmp", "cvm"):

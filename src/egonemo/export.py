@@ -107,7 +107,7 @@ class ScanEncoder(nn.Module):
         mean = total / count.clamp_min(1.0)[:, None]  # (H·W + 1, 3)
         centres = -half_m + (ij.to(xyz.dtype) + 0.5) * cell_m  # (N, 2)
         feats = torch.cat([points, xyz - mean[pillar], xyz[:, :2] - centres], dim=1)  # (N, 9)
-        h = F.relu(self.pillars.norm(self.pillars.linear(feats)))  # (N, C_p)
+        h = F.relu(self.pillars.normalized(feats))  # (N, C_p), eval mode: running statistics
         c = self.pillars.channels
         canvas = h.new_zeros(discard + 1, c).scatter_reduce(
             0, pillar[:, None].expand(-1, c), h, "amax", include_self=True

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
@@ -89,3 +90,13 @@ def test_cli_exports_and_verifies(
     assert (tmp_path / "onnx" / "model.motion.onnx").exists()
     assert main(["export", "--checkpoint", "no.ckpt", "--out", str(out)]) == 2
     assert "no.ckpt does not exist" in capsys.readouterr().err
+
+
+def test_lean_model_exports(tmp_path: Path, make_config: Callable[..., EgoNeMoConfig]) -> None:
+    # output_stride = 2: the bilinear upsampling and the pooled frequency head in the graph.
+    cfg = make_config("motion-gs-freq-pni").model
+    lean = dataclasses.replace(cfg, backbone=dataclasses.replace(cfg.backbone, output_stride=2))
+    model = _trained_looking(EgoNeMo(lean))
+    out = tmp_path / "lean.onnx"
+    check = verify_export(model, export_onnx(model, out), num_scans=2, num_points=(300, 2000))
+    assert check.bev <= 1e-4 and check.frequency <= 1e-4 and check.motion <= 1e-4

@@ -108,21 +108,6 @@ def decorate(flat: FlatPoints, grid: BEVGrid) -> Tensor:
     )
 
 
-class PointBatchNorm(nn.BatchNorm1d):
-    """BatchNorm1d over points ``(N, C)`` that is safe for N < 2 in training mode.
-
-    Batch statistics of fewer than two values are undefined (torch raises for N = 1), so such
-    batches are normalised with the running statistics and do not update them.
-    """
-
-    def forward(self, x: Tensor) -> Tensor:
-        if self.training and x.shape[0] < 2:
-            return F.batch_norm(
-                x, self.running_mean, self.running_var, self.weight, self.bias, False, 0.0, self.eps
-            )
-        return super().forward(x)
-
-
 class PillarEncoder(nn.Module):
     """Point clouds → pseudo-image ``(B, C, H, W)`` (one PFN layer, as PointPillars)."""
 
@@ -139,7 +124,8 @@ class PillarEncoder(nn.Module):
         self.channels = channels
         self.z_range_m = z_range_m
         self.linear = nn.Linear(NUM_POINT_FEATURES, channels, bias=False)
-        self.norm = PointBatchNorm(channels, eps=bn_eps, momentum=bn_momentum)
+        # Holds the BatchNorm's parameters and running statistics; applied by normalized().
+        self.norm = nn.BatchNorm1d(channels, eps=bn_eps, momentum=bn_momentum)
 
     def forward(self, clouds: Sequence[Tensor]) -> Tensor:
         """``clouds``: B tensors ``(N_b, 3|4)`` in the base frame → ``(B, C, H, W)``.
@@ -159,7 +145,9 @@ class PillarEncoder(nn.Module):
         """``BatchNorm1d(Linear(feats))`` for ``feats (N, 9)``, as one ``addmm`` (module doc).
 
         In training mode with at least two points the batch statistics are used and the running
-        ones updated; otherwise the running ones (:class:`PointBatchNorm`'s rule).
+        ones updated; otherwise the running ones (batch statistics of fewer than two values are
+        undefined, so such a batch is normalised with the running ones and does not update them).
+        The one computation of the point features: the ONNX export calls it too.
         """
         w, bn = self.linear.weight, self.norm  # (C, 9)
         n = feats.shape[0]

@@ -9,3 +9,7 @@ class EgonemoError(Exception):
 
 class DataError(EgonemoError, ValueError):
     """A dataset file that is missing, corrupt or not in the expected format."""
+
+
+class CheckpointError(EgonemoError, ValueError):
+    """A checkpoint file that is missing, corrupt or not an egonemo checkpoint."""

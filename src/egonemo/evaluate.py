@@ -442,7 +442,12 @@ class EvaluateConfig:
 
 
 def method_name(checkpoint: Path) -> str:
-    """``runs/ours/checkpoints/best.ckpt`` → ``ours``; ``model.pt`` → ``model``."""
+    """``runs/ours/checkpoints/best.ckpt`` → ``ours``; ``model.pt`` → ``model``;
+    ``pretrained:egonemo-synth`` → ``egonemo-synth``."""
+    from egonemo.pretrained import PREFIX
+
+    if str(checkpoint).startswith(PREFIX):
+        return str(checkpoint)[len(PREFIX) :]
     if checkpoint.parent.name == "checkpoints":
         return checkpoint.parent.parent.name
     return checkpoint.stem
@@ -452,6 +457,7 @@ def evaluate(cfg: EvaluateConfig, progress: bool = True) -> list[SplitScore]:
     """Score every checkpoint (and the reference) on every split; returns SplitScore rows."""
     from egonemo.datasets import ensure_cache
     from egonemo.model.estimator import MoDEstimator
+    from egonemo.pretrained import resolve_checkpoint
     from egonemo.reference import ConstantField, fit_swgmm
 
     cache = ensure_cache(cfg.data, cfg.cache, progress=progress)
@@ -502,7 +508,7 @@ def evaluate(cfg: EvaluateConfig, progress: bool = True) -> list[SplitScore]:
         reference = ConstantField(fit_swgmm(speed, heading, seed=cfg.seed))
         score(REFERENCE, lambda r: reference)
     for name, ckpt in zip(names, cfg.checkpoints, strict=True):
-        estimator = MoDEstimator.from_checkpoint(ckpt, device=cfg.device)
+        estimator = MoDEstimator.from_checkpoint(resolve_checkpoint(ckpt), device=cfg.device)
 
         def field_of(rec: ScanRecord, est: MoDEstimator = estimator) -> MoDField:
             return est.estimate(np.asarray(rec.points))

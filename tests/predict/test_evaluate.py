@@ -138,7 +138,8 @@ def test_predict_command_names_what_is_missing(capsys, tmp_path):
     assert "--data d does not exist" in capsys.readouterr().err
     assert main(["predict", "--checkpoint", "c.ckpt"]) == 2
     assert "give tracks and a map" in capsys.readouterr().err
+    # no map given: the packaged model would be used, but there is nothing to predict on
     assert main(["predict", "--data", str(tmp_path), "--split", "unknown"]) == 2
-    assert "('hmp',) need a map: --checkpoint C or --cliff-map F" in capsys.readouterr().err
+    assert "no sequences in split 'test_unknown'" in capsys.readouterr().err
     assert main(["predict", "--data", str(tmp_path), "--method", "cvm"]) == 2
     assert "no sequences in split 'test_unknown'" in capsys.readouterr().err

@@ -64,3 +64,73 @@ def _yaml_scalar(value: Any) -> str:
     import yaml
 
     return str(yaml.safe_dump(value, default_flow_style=True)).strip().removesuffix("...").strip()
+
+
+CHECKPOINT_HELP = (
+    "trained checkpoint, or pretrained:NAME for a packaged model (default: the pretrained "
+    "egonemo-synth, docs/pretrained.md)"
+)
+
+
+def add_checkpoint_argument(parser: argparse.ArgumentParser) -> None:
+    """``--checkpoint C``, optional: without it the packaged pretrained model is used."""
+    parser.add_argument("--checkpoint", metavar="C", help=CHECKPOINT_HELP)
+
+
+def load_estimator(checkpoint: str | None, device: str) -> Any:
+    """The :class:`MoDEstimator` of a ``--checkpoint`` argument (saying so when it is the
+    packaged default)."""
+    from egonemo.model.estimator import MoDEstimator
+    from egonemo.pretrained import checkpoint_label, resolve_checkpoint
+
+    if checkpoint is None:
+        print(f"using {checkpoint_label(None)}")
+    return MoDEstimator.from_checkpoint(resolve_checkpoint(checkpoint), device=device)
+
+
+def add_scan_arguments(source: Any, parser: argparse.ArgumentParser) -> None:
+    """``--scan FILE`` (in the mutually exclusive ``source`` group) and the sensor's pose."""
+    source.add_argument(
+        "--scan",
+        metavar="FILE",
+        help="one scan: .pcd, .npy (N x 3|4) or KITTI .bin (float32 x y z i), in the base "
+        "frame unless --base-height or --base-transform says where the sensor is",
+    )
+    pose = parser.add_mutually_exclusive_group()
+    pose.add_argument(
+        "--base-height",
+        type=float,
+        metavar="H",
+        help="the --scan is in a level sensor's frame (x forward, z up), its origin H metres "
+        "above the floor",
+    )
+    pose.add_argument(
+        "--base-transform",
+        metavar="M",
+        help="the --scan's 4x4 base_T_sensor: a file (.npy or 16 numbers) or 16 numbers "
+        "'r00,r01,...', row by row, in the base frame of JRDB's robot (floor 0.74 m below)",
+    )
+
+
+def scan_from_args(args: argparse.Namespace) -> tuple[Any, str]:
+    """The ``(N, 4)`` base-frame points of ``--scan`` (or ``--data/--seq/--frame``) and a
+    description of where they came from."""
+    from egonemo.errors import EgonemoError
+
+    if args.data is not None:
+        from egonemo.datasets import scan_of_frame
+
+        if args.seq is None or args.frame is None:
+            raise EgonemoError("--data needs --seq S and --frame F (a frame with a point cloud)")
+        if getattr(args, "base_height", None) is not None or getattr(args, "base_transform", None):
+            raise EgonemoError(
+                "--base-height/--base-transform apply to --scan; a dataset's calibration "
+                "already places its points"
+            )
+        seq, index = scan_of_frame(args.data, args.seq, args.frame)
+        return seq.scan(index), f"frame {args.frame} of sequence {args.seq}"
+    from egonemo.data.user_scan import base_T_sensor_from, read_matrix, read_scan, to_base_frame
+
+    matrix = read_matrix(args.base_transform) if args.base_transform else None
+    pose = base_T_sensor_from(args.base_height, matrix)
+    return to_base_frame(read_scan(args.scan), pose), f"scan {args.scan}"

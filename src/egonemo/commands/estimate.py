@@ -16,7 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
-from egonemo.commands._common import add_config_arguments, resolve_config
+from egonemo.commands._common import (
+    add_checkpoint_argument,
+    add_config_arguments,
+    add_scan_arguments,
+    load_estimator,
+    resolve_config,
+    scan_from_args,
+)
 from egonemo.errors import EgonemoError
 
 CLIFF_HEADER = "x,y,theta,rho,c_tt,c_tr,c_rt,c_rr,w,motion_ratio,observation_ratio"
@@ -38,11 +45,9 @@ class EstimateConfig:
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser("estimate", help="predict the map of dynamics of one LiDAR scan")
-    parser.add_argument("--checkpoint", required=True, metavar="C", help="trained checkpoint")
+    add_checkpoint_argument(parser)
     source = parser.add_mutually_exclusive_group(required=True)
-    source.add_argument(
-        "--scan", metavar="FILE.pcd", help="a PCD scan already in the base frame (x, y, z[, i])"
-    )
+    add_scan_arguments(source, parser)
     source.add_argument("--data", metavar="D", help="a dataset root (with --seq and --frame)")
     parser.add_argument("--seq", metavar="S", help="sequence name within --data")
     parser.add_argument("--frame", metavar="F", type=int, help="frame index within --seq")
@@ -51,13 +56,6 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser.add_argument("--device", help="auto, cpu, cuda, …")
     add_config_arguments(parser)
     parser.set_defaults(run=run)
-
-
-def read_pcd_base_frame(path: Path) -> np.ndarray:
-    """``(N, 4)`` float32 x, y, z, intensity of a PCD whose points are in the base frame."""
-    from egonemo.data.pcd import read_pcd
-
-    return read_pcd(path).points
 
 
 def check_points_in_crop(points: np.ndarray, source: str) -> None:
@@ -92,24 +90,13 @@ def export_grid(region_m: float, step_m: float) -> np.ndarray:
 
 def run(args: argparse.Namespace) -> int:
     from egonemo.config import atomic_write_bytes, config_to_yaml
-    from egonemo.model.estimator import MoDEstimator
 
     cfg = resolve_config(EstimateConfig, args, flags=("device", "format"))
     if cfg.format not in ("csv", "npz"):
         raise EgonemoError(f"format must be csv or npz, got {cfg.format!r}")
-    if args.data is not None:
-        from egonemo.datasets import scan_of_frame
-
-        if args.seq is None or args.frame is None:
-            raise EgonemoError("--data needs --seq S and --frame F (a frame with a point cloud)")
-        seq, index = scan_of_frame(args.data, args.seq, args.frame)
-        points = seq.scan(index)
-        source = f"frame {args.frame} of sequence {args.seq}"
-    else:
-        points = read_pcd_base_frame(Path(args.scan))
-        source = f"scan {args.scan}"
+    points, source = scan_from_args(args)
     check_points_in_crop(points, source)
-    estimator = MoDEstimator.from_checkpoint(args.checkpoint, device=cfg.device)
+    estimator = load_estimator(args.checkpoint, cfg.device)
     field = estimator.estimate(points)
     xy = export_grid(cfg.region_m, cfg.step_m)
     mix = field.query(xy)

@@ -10,7 +10,14 @@ from egonemo.commands._common import add_config_arguments, resolve_config
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser("evaluate", help="the paper's NLLs of checkpoints on test splits")
-    parser.add_argument("--checkpoint", dest="checkpoints", action="append", metavar="CKPT")
+    parser.add_argument(
+        "--checkpoint",
+        dest="checkpoints",
+        action="append",
+        metavar="CKPT",
+        help="a checkpoint to score (repeatable), or pretrained:NAME; without any, the "
+        "pretrained egonemo-synth",
+    )
     parser.add_argument("--data", metavar="DIR")
     parser.add_argument("--split", dest="splits", nargs="+", metavar="SPLIT")
     parser.add_argument("--out", metavar="CSV")
@@ -26,6 +33,13 @@ def run(args: argparse.Namespace) -> int:
         args,
         flags=("checkpoints", "data", "splits", "out"),
     )
+    if not cfg.checkpoints:
+        from dataclasses import replace
+
+        from egonemo.pretrained import DEFAULT, PREFIX, checkpoint_label
+
+        print(f"using {checkpoint_label(None)}")
+        cfg = replace(cfg, checkpoints=(PREFIX + DEFAULT,))
     rows = evaluate(cfg)
     print(format_table(rows))
     if cfg.out:

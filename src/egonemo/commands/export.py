@@ -7,7 +7,6 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from egonemo.errors import EgonemoError
 
@@ -17,7 +16,9 @@ TOLERANCE = 1e-4
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser("export", help="export a checkpoint as ONNX graphs")
-    parser.add_argument("--checkpoint", required=True, metavar="C", help="trained checkpoint")
+    parser.add_argument(
+        "--checkpoint", required=True, metavar="C", help="trained checkpoint, or pretrained:NAME"
+    )
     parser.add_argument("--format", choices=("onnx",), default="onnx", help="only onnx")
     parser.add_argument(
         "--out", required=True, metavar="FILE.onnx", help="base name of the graphs written"
@@ -39,8 +40,9 @@ def run(args: argparse.Namespace) -> int:
         ) from err
     from egonemo.export import export_onnx, measure_latency, verify_export
     from egonemo.model.estimator import MoDEstimator
+    from egonemo.pretrained import resolve_checkpoint
 
-    checkpoint = Path(args.checkpoint)
+    checkpoint = resolve_checkpoint(args.checkpoint)
     if not checkpoint.exists():
         raise EgonemoError(f"checkpoint {checkpoint} does not exist")
     model = MoDEstimator.from_checkpoint(checkpoint, device="cpu").model

@@ -7,6 +7,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from egonemo.commands._common import (
+    add_checkpoint_argument,
+    add_scan_arguments,
+    load_estimator,
+    scan_from_args,
+)
+
 
 def _register_scene(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser(
@@ -76,10 +83,10 @@ def _register_scan_plot(name: str, help_text: str) -> Callable[..., None]:
     def add(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         parser = sub.add_parser(name, help=help_text)
         if name in _NEEDS_MAP:
-            parser.add_argument("--checkpoint", required=True, help="trained checkpoint")
+            add_checkpoint_argument(parser)
         source = parser.add_mutually_exclusive_group(required=True)
         if name not in ("nll", "flow"):
-            source.add_argument("--scan", help="PCD scan with points in the base frame")
+            add_scan_arguments(source, parser)
         source.add_argument("--data", help="dataset root (with --seq and --frame)")
         parser.add_argument("--seq", help="sequence name within --data")
         parser.add_argument("--frame", type=int, help="frame with a point cloud")
@@ -99,17 +106,14 @@ def _run_scan_plot(args: argparse.Namespace) -> int:
     import numpy as np
 
     from egonemo import plots
-    from egonemo.errors import EgonemoError
     from egonemo.geometry import invert, transform_headings, transform_points
 
     samples_xy = samples_speed = samples_heading = None
+    points, _ = scan_from_args(args)
     if args.data is not None:
         from egonemo.datasets import scan_of_frame
 
-        if args.seq is None or args.frame is None:
-            raise EgonemoError("--data needs --seq S and --frame F (a frame with a point cloud)")
         seq, i = scan_of_frame(args.data, args.seq, args.frame)
-        points = seq.scan(i)
         s = seq.motion_samples()
         base_T_world = invert(seq.world_T_base[i])
         samples_xy = transform_points(base_T_world, np.column_stack([s["x"], s["y"]]))
@@ -117,15 +121,10 @@ def _run_scan_plot(args: argparse.Namespace) -> int:
         samples_heading = transform_headings(base_T_world, np.asarray(s["heading_rad"]))
         title = f"{args.seq}, frame {args.frame}"
     else:
-        from egonemo.data.pcd import read_pcd
-
-        points = read_pcd(Path(args.scan)).points
         title = Path(args.scan).name
     field = None
     if args.plot in _NEEDS_MAP:
-        from egonemo.model.estimator import MoDEstimator
-
-        field = MoDEstimator.from_checkpoint(args.checkpoint, device=args.device).estimate(points)
+        field = load_estimator(args.checkpoint, args.device).estimate(points)
     fig, ax = plt.subplots(figsize=(8, 7.5))
     if args.plot == "motion-map":
         assert field is not None

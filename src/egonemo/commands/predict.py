@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from egonemo.commands._common import add_config_arguments, resolve_config
+from egonemo.commands._common import add_config_arguments, load_estimator, resolve_config
 from egonemo.config import ConfigError
 from egonemo.errors import DataError, EgonemoError
 from egonemo.model.bev import Padding
@@ -66,7 +66,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     source.add_argument(
         "--tracks", type=Path, metavar="FILE", help="tracks CSV: t_s,track_id,x,y (map frame)"
     )
-    source.add_argument("--checkpoint", type=Path, help="EgoNeMo checkpoint (maps per scan)")
+    source.add_argument(
+        "--checkpoint",
+        help="EgoNeMo checkpoint (maps per scan), or pretrained:NAME; with --data and no "
+        "--cliff-map, the pretrained egonemo-synth is the default",
+    )
     source.add_argument("--data", type=Path, help="dataset root (JRDB layout) with the tracks")
     source.add_argument(
         "--split",
@@ -146,16 +150,12 @@ def run_on_dataset(args: argparse.Namespace, cfg: PredictConfig) -> int:
     from egonemo.predict.on_dataset import open_split, predict_on_sequences
 
     needs_map = any(m != "cvm" for m in cfg.methods)
-    if needs_map and args.checkpoint is None and args.cliff_map is None:
-        raise EgonemoError(f"methods {cfg.methods} need a map: --checkpoint C or --cliff-map F")
     split = SPLIT_NAMES.get(args.split, args.split)
     sequences = open_split(args.data, split)
     field_of_scan = None
     fixed = None
-    if args.checkpoint is not None:
-        from egonemo.model.estimator import MoDEstimator
-
-        estimator = MoDEstimator.from_checkpoint(args.checkpoint, device="auto")
+    if args.cliff_map is None and (needs_map or args.checkpoint is not None):
+        estimator = load_estimator(args.checkpoint, "auto")
         field_of_scan = functools.partial(estimator.estimate, padding=cfg.padding)
     elif args.cliff_map is not None:
         fixed = load_cliff_field(args.cliff_map, cfg.cliff_radius_m)

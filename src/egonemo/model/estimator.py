@@ -33,7 +33,7 @@ from egonemo.config import (
     config_hash,
     config_to_dict,
 )
-from egonemo.errors import EgonemoError
+from egonemo.errors import CheckpointError, EgonemoError
 from egonemo.field import mixture_log_prob
 from egonemo.mixture import SWGMM, check_query_shapes
 from egonemo.model.bev import BEVGrid, Padding, bilinear_sample
@@ -44,10 +44,6 @@ from egonemo.model.presets import EgoNeMoConfig
 CHECKPOINT_FORMAT = "egonemo-checkpoint"
 CHECKPOINT_VERSION = 1
 _REQUIRED_KEYS = ("format", "format_version", "state_dict", "config", "seed", "step")
-
-
-class CheckpointError(EgonemoError, ValueError):
-    """A checkpoint file that is missing, corrupt or not an egonemo checkpoint."""
 
 
 def save_checkpoint(
@@ -380,6 +376,16 @@ class MoDEstimator:
                 f"checkpoint {path}: the weights do not fit the model its config describes: {err}"
             ) from err
         return cls(model, config, resolve_device(device))
+
+    @classmethod
+    def pretrained(
+        cls, name: str = "egonemo-synth", device: str | torch.device = "auto"
+    ) -> MoDEstimator:
+        """A model that ships with the package (:mod:`egonemo.pretrained`; its card is
+        ``docs/pretrained.md``), its file checked against its recorded SHA-256."""
+        from egonemo.pretrained import pretrained_checkpoint
+
+        return cls.from_checkpoint(pretrained_checkpoint(name), device=device)
 
     @torch.no_grad()
     def estimate(

@@ -223,6 +223,20 @@ def scene_T_lidars(scene_T_base: FloatArray) -> dict[str, FloatArray]:
     return {name: compose(scene_T_base, JRDB_CALIBRATION[name].base_T_lidar()) for name in LIDARS}
 
 
+class Sensor(NamedTuple):
+    """One LiDAR of a rig (:mod:`egonemo.sim.sensors`)."""
+
+    lidar: LidarConfig
+    """Its beam pattern, firing rate and noise."""
+    base_T_sensor: FloatArray
+    """(4, 4) its pose in the base frame."""
+
+
+def jrdb_sensors(cfg: LidarConfig) -> tuple[Sensor, ...]:
+    """JRDB's rig: two sensors of ``cfg`` placed by JRDB's calibration, in ``LIDARS`` order."""
+    return tuple(Sensor(cfg, JRDB_CALIBRATION[name].base_T_lidar()) for name in LIDARS)
+
+
 class _Sweep(NamedTuple):
     """One sensor's cast: the first surface that returns along every ray."""
 
@@ -328,18 +342,31 @@ def scan(
     ceiling_z: float,
     rng: np.random.Generator,
 ) -> dict[str, LidarScan]:
-    """Both sensors' scans of the scene from the base pose ``scene_T_base`` (z = base height).
+    """Both of JRDB's sensors' scans of the scene (see :func:`scan_rig`), by file name."""
+    scans = scan_rig(jrdb_sensors(cfg), scene_T_base, prims, ceiling_z, rng)
+    return dict(zip(LIDARS, scans, strict=True))
+
+
+def scan_rig(
+    sensors: tuple[Sensor, ...],
+    scene_T_base: FloatArray,
+    prims: Primitives,
+    ceiling_z: float,
+    rng: np.random.Generator,
+) -> list[LidarScan]:
+    """Every sensor's scan of the scene from the base pose ``scene_T_base`` (z = base height).
 
     The floor is the plane z = 0 of the scene frame; ``ceiling_z`` is ``inf`` outdoors. A ray
     returns a point when its first surface returns it (glass passes most beams on), its echo
     ``ρ cos θ / r²`` is strong enough, it survives the random dropout and its noisy range
     lies in ``[min_range_m, max_range_m]``. Intensity is ``255 ρ cos θ`` plus noise.
     """
-    elevations = cfg.elevations_rad
     owners = np.concatenate([prims.box_owner, prims.cylinder_owner])
-    out: dict[str, LidarScan] = {}
-    grid = (elevations.size, cfg.azimuths_rad.size)
-    for name, pose in scene_T_lidars(scene_T_base).items():
+    out: list[LidarScan] = []
+    for cfg, base_T_sensor in sensors:
+        pose = compose(scene_T_base, base_T_sensor)
+        elevations = cfg.elevations_rad
+        grid = (elevations.size, cfg.azimuths_rad.size)
         # Draw every random number for the full grid so the stream never depends on the scene.
         pass_draw = rng.random(grid)
         noise = rng.normal(0.0, cfg.range_noise_std_m, size=grid)
@@ -363,9 +390,11 @@ def scan(
         intensity = np.rint(np.clip(255.0 * echo + intensity_noise[e_idx, a_idx], 0.0, 255.0))
         h = sweep.hit[e_idx, a_idx]
         point_owner = np.where(h >= 0, owners[np.maximum(h, 0)] if owners.size else -1, -1)
-        out[name] = LidarScan(
-            points_lidar=np.column_stack([xyz, intensity]).astype(np.float32),
-            owner=point_owner.astype(np.int64),
+        out.append(
+            LidarScan(
+                points_lidar=np.column_stack([xyz, intensity]).astype(np.float32),
+                owner=point_owner.astype(np.int64),
+            )
         )
     return out
 
@@ -377,9 +406,11 @@ def count_returns(
     ceiling_z: float,
     n_owners: int,
     rng: np.random.Generator,
+    sensors: tuple[Sensor, ...] | None = None,
 ) -> IntArray:
     """(n_owners,) returns of both sensors on each owner 0..n_owners−1, no points made.
 
+    ``sensors``: the rig (default JRDB's, two sensors of ``cfg``).
     The rules of :func:`scan` (glass, echo strength, dropouts, blind zone), without the range
     noise, which moves a count only where a person stands at the blind zone's edge. Cheap
     enough to run at every label frame, where no cloud is written.
@@ -389,7 +420,9 @@ def count_returns(
     if not owners.size or n_owners == 0:
         return counts
     partial = bool(np.any(prims.box_return_prob < 1.0) or np.any(prims.cylinder_return_prob < 1.0))
-    for pose in scene_T_lidars(scene_T_base).values():
+    rig = jrdb_sensors(cfg) if sensors is None else sensors
+    for cfg, base_T_sensor in rig:  # each sensor's own pattern from here on
+        pose = compose(scene_T_base, base_T_sensor)
         # only the firings whose beams can reach a person: the rest cannot change a count
         firings = _firings_towards(cfg, pose, prims, owners >= 0)
         grid = (cfg.elevations_rad.size, firings.size)

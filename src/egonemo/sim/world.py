@@ -37,9 +37,17 @@ from egonemo.jrdb_format import LIDARS, TEST_ROOTS, TRAIN_ROOTS
 from egonemo.sim.crowd import SIT, Crowd, CrowdConfig, LocationStyle, draw_style
 from egonemo.sim.labels import LabelConfig, annotate, labels_3d
 from egonemo.sim.layouts import FAMILIES, Layout, make_layout
-from egonemo.sim.lidar import LidarConfig, Primitives, body_primitives, count_returns, scan
+from egonemo.sim.lidar import (
+    LidarConfig,
+    Primitives,
+    body_primitives,
+    count_returns,
+    scan,
+    scan_rig,
+)
 from egonemo.sim.navigation import WalkGrid, build_grid
 from egonemo.sim.robot import RobotConfig, plan_robot
+from egonemo.sim.sensors import SensorConfig, draw_rig, jrdb_files
 from egonemo.sim.writer import (
     PCD_FORMATS,
     TRACK_DTYPE,
@@ -133,7 +141,9 @@ class SimulateConfig:
     robot: RobotConfig = field(default_factory=RobotConfig)
     """The robot carrying the sensors."""
     lidar: LidarConfig = field(default_factory=LidarConfig)
-    """The two VLP-16 LiDARs."""
+    """The two VLP-16 LiDARs (and the noise of every rig's sensors)."""
+    sensors: SensorConfig = field(default_factory=SensorConfig)
+    """Which LiDAR rig records each sequence (default JRDB's two VLP-16s, unperturbed)."""
     labels: LabelConfig = field(default_factory=LabelConfig)
     """Which people are labelled, and how their boxes are drawn."""
 
@@ -307,7 +317,10 @@ def simulate_sequence(cfg: SimulateConfig, spec: SequenceSpec) -> SequenceStats:
     seq_seed = np.random.SeedSequence(
         cfg.seed, spawn_key=(1, spec.location_index, spec.sequence_index)
     )
-    crowd_ss, robot_ss, lidar_ss, misc_ss, count_ss, label_ss = seq_seed.spawn(6)
+    crowd_ss, robot_ss, lidar_ss, misc_ss, count_ss, label_ss, rig_ss, cloud_count_ss = (
+        seq_seed.spawn(8)
+    )
+    rig = draw_rig(cfg.sensors, cfg.lidar, np.random.default_rng(rig_ss))
     misc = np.random.default_rng(misc_ss)
     base_height = float(misc.uniform(*cfg.robot.base_height_range_m))
     start_epoch = 1.7e9 + float(misc.integers(0, 30_000_000))
@@ -319,6 +332,7 @@ def simulate_sequence(cfg: SimulateConfig, spec: SequenceSpec) -> SequenceStats:
 
     lidar_rng = np.random.default_rng(lidar_ss)
     count_rng = np.random.default_rng(count_ss)
+    cloud_count_rng = np.random.default_rng(cloud_count_ss)
     static = layout.primitives()
     cloud_frames = np.arange(0, n_frames, cfg.lidar_every)
     world_T_base = pose_from_xy_yaw(robot[:, 0], robot[:, 1], robot[:, 2])
@@ -351,7 +365,15 @@ def simulate_sequence(cfg: SimulateConfig, spec: SequenceSpec) -> SequenceStats:
         )
         prims = Primitives.concat(static, people)
         scene_T_base = pose_from_xy_yaw(robot[t, 0], robot[t, 1], robot[t, 2], base_height)
-        if cloud:
+        if cloud and not rig.jrdb:
+            rig_scans = scan_rig(rig.sensors, scene_T_base, prims, layout.ceiling_z, lidar_rng)
+            for lidar, part in jrdb_files(rig, rig_scans).items():
+                write_pointcloud(split_root, lidar, spec.name, t, part, cfg.pcd_format)
+            # who is labelled does not depend on the rig: count as JRDB's sensors would see
+            hits = count_returns(
+                cfg.lidar, scene_T_base, prims, layout.ceiling_z, now.track_id.size, cloud_count_rng
+            )
+        elif cloud:
             scans = scan(cfg.lidar, scene_T_base, prims, layout.ceiling_z, lidar_rng)
             hits = np.zeros(now.track_id.size, dtype=np.int64)
             for lidar in LIDARS:
@@ -408,6 +430,7 @@ def simulate_sequence(cfg: SimulateConfig, spec: SequenceSpec) -> SequenceStats:
             split_root=spec.split_root,
             labelled=annotation.labelled,
             num_points=annotation.num_points,
+            sensor_rig=rig.description,
         ),
     )
     return SequenceStats(spec.name, n_frames, cloud_frames.size, len(np.unique(tracks["track_id"])))

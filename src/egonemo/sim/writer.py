@@ -186,7 +186,10 @@ class GroundTruth(NamedTuple):
     """(M,) whether each ``tracks`` row has a box in ``labels_3d`` (seen, or in a bridged gap;
     see :mod:`egonemo.sim.labels`). The boxes carry the annotation error; ``tracks`` does not."""
     num_points: npt.NDArray[np.int64]
-    """(M,) returns of both LiDARs on each ``tracks`` row's person at that frame."""
+    """(M,) returns of both LiDARs on each ``tracks`` row's person at that frame (JRDB's rig,
+    whichever rig recorded the clouds: people are labelled the same under every rig)."""
+    sensor_rig: str = "jrdb"
+    """The LiDAR rig that recorded the point clouds (:func:`egonemo.sim.sensors.draw_rig`)."""
 
 
 TRACK_DTYPE = np.dtype(
@@ -230,12 +233,17 @@ def load_ground_truth(out_dir: str | Path, sequence: str) -> GroundTruth:
         raise DataError(f"{path}: no ground truth for sequence '{sequence}' (is it simulated?)")
     with np.load(path, allow_pickle=False) as data:
         values: dict[str, Any] = {}
-        missing = [name for name in GroundTruth._fields if name not in data.files]
+        optional = GroundTruth._field_defaults
+        missing = [
+            name for name in GroundTruth._fields if name not in data.files and name not in optional
+        ]
         if missing:
             raise DataError(
                 f"{path}: no {', '.join(missing)}; written by an older egonemo, simulate it again"
             )
         for name in GroundTruth._fields:
+            if name not in data.files:
+                continue  # a field with a default, from before it existed
             array = data[name]
             if array.ndim == 0 and array.dtype.kind in "UfSb":
                 values[name] = array.item()

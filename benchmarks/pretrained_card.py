@@ -1,0 +1,125 @@
+"""The model card's figures: a checkpoint on held-out families of an unseen-seed world, per rig.
+
+For every sensor set-up in ``SETUPS`` this simulates the same small world (a seed the training
+world never used; cafe and doorway held out, four trained families beside them for the floor's
+training split), recorded by that set-up's LiDAR rig (same crowds, same robot: only the clouds
+differ), and scores the checkpoint on its held-out families with ``egonemo evaluate``'s
+code: cell NLL, 20° NLL, moving-sample NLL, floor, in-sample ceiling, share of the gap closed,
+heading std. Worlds are kept under ``--worlds`` and reused.
+
+    NUMBA_NUM_THREADS=1 PYTHONPATH=src python benchmarks/pretrained_card.py \
+        --checkpoint pretrained:egonemo-synth --worlds data/card-worlds [--out card.md]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from egonemo.config import load_config
+from egonemo.datasets import ensure_cache
+from egonemo.evaluate import CEILING, FLOOR, EvaluateConfig, SplitScore, evaluate
+from egonemo.sim.world import SimulateConfig, simulate_dataset
+
+SEED = 7
+"""The card world's seed (the pretrained world uses seed 0)."""
+
+WORLD = [
+    "locations=24",
+    "sequences_per_location=2",
+    "duration_s=16.0",
+    f"seed={SEED}",
+    "families=[cafe, doorway, corridor, sidewalk, lobby, plaza]",
+    "splits.test_families=[cafe, doorway]",
+    "splits.test_unknown_fraction=0.0",
+    "splits.test_known_fraction=0.0",
+    "crowd.max_walkers=45",
+    "crowd.bursts.start_range_s=[0.0, 6.0]",
+]
+"""The card world: 8 places of the held-out families (16 sequences), 16 trained-family
+places for the floor's training split."""
+
+SETUPS: dict[str, list[str]] = {
+    "jrdb (two VLP-16s, JRDB's mount)": [],
+    "one VLP-16 (10 Hz)": ["sensors.rigs=[vlp16]"],
+    "HDL-32E": ["sensors.rigs=[hdl32]"],
+    "Ouster OS1-64": ["sensors.rigs=[os1-64]"],
+    "two VLP-16s 0.4 m higher, tilted (1° std, uncorrected)": [
+        "sensors.height_offset_range_m=[0.4, 0.4]",
+        "sensors.tilt_std_deg=1.0",
+    ],
+    "two VLP-16s, sparse (azimuth step ×2, 10 % dropout)": [
+        "sensors.azimuth_step_scale_range=[2.0, 2.0]",
+        "sensors.dropout_range=[0.1, 0.1]",
+    ],
+}
+"""Set-up name → simulator overrides (on top of ``WORLD``)."""
+
+SPLIT = "test_unknown_families"
+
+
+def world_for(folder: Path, overrides: list[str], workers: int) -> Path:
+    """Simulate (or reuse) the card world under one set-up."""
+    overrides = [f"out={folder}", f"workers={workers}", *WORLD, *overrides]
+    simulate_dataset(load_config(SimulateConfig, overrides=overrides))
+    return folder
+
+
+def row(name: str, rows: list[SplitScore], method: str) -> str:
+    by = {r.method: r for r in rows}
+    ours, floor, ceiling = by[method], by[FLOOR], by[CEILING]
+    below = floor.nll_moving - ours.nll_moving
+    return (
+        f"| {name} | {ours.nll:.2f} | {ours.nll_fixed_heading:.2f} | {ours.nll_moving:.2f} "
+        f"| {floor.nll_moving:.2f} | {ceiling.nll_moving:.2f} | {below:+.2f} "
+        f"| {100 * ours.gap_closed:.0f} % | {ours.heading_std_moving_deg:.0f}° "
+        f"| {ours.heading_std_aligned_deg:.0f}° | {ours.num_scans} / {ours.num_moving} |"
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--checkpoint", required=True, help="checkpoint or pretrained:NAME")
+    parser.add_argument("--worlds", type=Path, required=True, help="folder for the card worlds")
+    parser.add_argument("--setups", nargs="*", help="only these set-ups (indices into SETUPS)")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--scan-every", type=int, default=1)
+    parser.add_argument("--out", type=Path, help="also write the table here (markdown)")
+    args = parser.parse_args()
+    names = list(SETUPS)
+    chosen = [names[int(i)] for i in args.setups] if args.setups else names
+    lines = [
+        f"Held-out families (cafe, doorway) of an unseen-seed world (seed {SEED}); "
+        f"checkpoint `{args.checkpoint}`; moving = speed ≥ 0.3 m/s; below floor = floor − "
+        "moving NLL (the learning issue's bar: ≥ 0.5 nat, gap ≥ 50 %).",
+        "",
+        "| sensor set-up | NLL | 20° NLL | moving NLL | floor | ceiling | below floor | gap "
+        "closed | heading std | aligned | scans / moving samples |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name in chosen:
+        folder = args.worlds / f"setup-{names.index(name)}"
+        start = time.perf_counter()
+        world_for(folder, SETUPS[name], args.workers)
+        cache_dir = args.worlds / f"cache-{names.index(name)}"
+        cache = ensure_cache(folder, cache_dir, workers=args.workers, progress=False)
+        cfg = EvaluateConfig(
+            checkpoints=(args.checkpoint,),
+            names=("model",),
+            data=str(cache),
+            splits=(SPLIT,),
+            reference=False,
+            scan_every=args.scan_every,
+        )
+        rows = evaluate(cfg, progress=False)
+        lines.append(row(name, rows, "model"))
+        print(lines[-1], f"({time.perf_counter() - start:.0f} s)", flush=True)
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if args.out:
+        args.out.write_text(text)
+
+
+if __name__ == "__main__":
+    main()

@@ -78,6 +78,36 @@ def row(name: str, rows: list[SplitScore], method: str) -> str:
     )
 
 
+def latency(checkpoint: str, cache: Path, repeats: int = 40) -> list[str]:
+    """Median wall time of one scan's estimate + 100 queries, per thread count."""
+    import statistics
+
+    import numpy as np
+    import torch
+
+    from egonemo.evaluate import split_records
+    from egonemo.model.estimator import MoDEstimator
+    from egonemo.pretrained import resolve_checkpoint
+
+    est = MoDEstimator.from_checkpoint(resolve_checkpoint(checkpoint), device="cpu")
+    points = np.asarray(split_records(cache, SPLIT)[0].points)
+    xy = np.random.default_rng(0).uniform(-10, 10, (100, 2))
+    lines = []
+    for threads in (1, 2):
+        torch.set_num_threads(threads)
+        times = []
+        for i in range(repeats + 5):
+            start = time.perf_counter()
+            est.estimate(points).query(xy)
+            if i >= 5:  # warm-up
+                times.append(time.perf_counter() - start)
+        ms = 1e3 * statistics.median(times)
+        lines.append(
+            f"{threads} thread(s): {ms:.1f} ms per scan ({len(points)} points) + 100 queries"
+        )
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--checkpoint", required=True, help="checkpoint or pretrained:NAME")
@@ -86,6 +116,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--scan-every", type=int, default=1)
     parser.add_argument("--out", type=Path, help="also write the table here (markdown)")
+    parser.add_argument("--latency", action="store_true", help="also time estimate + 100 queries")
     args = parser.parse_args()
     names = list(SETUPS)
     chosen = [names[int(i)] for i in args.setups] if args.setups else names
@@ -115,6 +146,8 @@ def main() -> None:
         rows = evaluate(cfg, progress=False)
         lines.append(row(name, rows, "model"))
         print(lines[-1], f"({time.perf_counter() - start:.0f} s)", flush=True)
+    if args.latency:
+        lines += ["", *latency(args.checkpoint, args.worlds / "cache-0")]
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:

@@ -120,7 +120,7 @@ experiment:
     # Scans per batch.
     batch_size: 8
     # Training epochs.
-    epochs: 20
+    epochs: 28
     # Learning rate over the run: ``constant`` (the paper states no schedule) or ``cosine``
     # decay to ``lr_final_fraction · lr`` at the last step.
     schedule: cosine

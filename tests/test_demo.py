@@ -73,3 +73,21 @@ def test_committed_cpu_recipe_is_the_demos() -> None:
         [*DEMO_MODEL, f"experiment.optim.epochs={FULL.epochs}"],
     )
     assert committed.experiment == demo.experiment
+
+
+def test_committed_pretrained_configs_are_the_cpu_recipe_on_a_world_of_many_rigs() -> None:
+    import dataclasses
+    from pathlib import Path
+
+    from egonemo.config import load_config
+    from egonemo.sim.world import SimulateConfig, held_out_families
+    from egonemo.train.run import TrainConfig
+
+    configs = Path(__file__).parents[1] / "configs"
+    recipe = load_config(TrainConfig, configs / "cpu-recipe.yaml").experiment
+    train = load_config(TrainConfig, configs / "pretrained.yaml").experiment
+    assert train == dataclasses.replace(recipe, optim=dataclasses.replace(recipe.optim, epochs=28))
+    world = load_config(SimulateConfig, configs / "pretrained-world.yaml")
+    assert world.locations >= 300 and world.sensors.perturbs
+    assert set(world.sensors.rigs) == {"jrdb", "vlp16", "hdl32", "os1-64"}
+    assert held_out_families(world) == ("cafe", "doorway")

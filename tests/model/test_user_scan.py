@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from pypcd4 import PointCloud  # type: ignore[attr-defined]
 
 from egonemo import MoDEstimator, pretrained
@@ -158,3 +159,22 @@ def test_plot_motion_map_of_a_user_scan_without_checkpoint(
     assert main([*args, "--device", "cpu"]) == 0
     assert "using the pretrained model" in capsys.readouterr().out
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_export_weights_writes_the_slim_file_a_packaged_model_is(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], make_config: Callable[..., EgoNeMoConfig]
+) -> None:
+    cfg = make_config("motion-gs-freq-pni")
+    model = EgoNeMo(cfg.model)
+    source = tmp_path / "run.ckpt"
+    save_checkpoint(source, model, cfg, seed=4, step=321, data_manifest_hash="abc")
+    out = tmp_path / "slim.pt"
+    assert (
+        main(["export", "--checkpoint", str(source), "--format", "weights", "--out", str(out)]) == 0
+    )
+    printed = capsys.readouterr().out
+    assert f"sha256 {hashlib.sha256(out.read_bytes()).hexdigest()}" in printed
+    assert "step 321" in printed
+    est = MoDEstimator.from_checkpoint(out)
+    for key, value in model.state_dict().items():
+        assert torch.equal(est.model.state_dict()[key], value)

@@ -1,4 +1,9 @@
-"""``egonemo export``: a checkpoint as ONNX graphs, verified against PyTorch with onnxruntime.
+"""``egonemo export``: a checkpoint as ONNX graphs (verified against PyTorch with onnxruntime),
+or as the slim weights file that a packaged model is.
+
+``--format weights --out model.pt`` writes the inference checkpoint alone (weights, config,
+seed, step; no optimiser state), loadable with ``weights_only=True``, and prints its SHA-256
+(what :mod:`egonemo.pretrained` records for a packaged model).
 
 ``--out model.onnx`` writes ``model.encoder.onnx`` (scan → BEV features, frequency scores) and
 ``model.motion.onnx`` (BEV features, positions → mixture parameters); see :mod:`egonemo.export`.
@@ -19,9 +24,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser.add_argument(
         "--checkpoint", required=True, metavar="C", help="trained checkpoint, or pretrained:NAME"
     )
-    parser.add_argument("--format", choices=("onnx",), default="onnx", help="only onnx")
     parser.add_argument(
-        "--out", required=True, metavar="FILE.onnx", help="base name of the graphs written"
+        "--format",
+        choices=("onnx", "weights"),
+        default="onnx",
+        help="onnx: two ONNX graphs; weights: the slim inference checkpoint (with its SHA-256)",
+    )
+    parser.add_argument(
+        "--out", required=True, metavar="FILE", help="base name of the graphs, or the weights file"
     )
     parser.add_argument(
         "--no-latency", action="store_true", help="skip timing onnxruntime against PyTorch"
@@ -30,6 +40,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.format == "weights":
+        return export_weights(args.checkpoint, args.out)
     try:
         import onnx  # noqa: F401
         import onnxruntime  # type: ignore[import-untyped]  # noqa: F401
@@ -63,4 +75,28 @@ def run(args: argparse.Namespace) -> int:
             f"latency, one scan + 100 queries (median): PyTorch {1e3 * lat.torch_s:.1f} ms, "
             f"onnxruntime {1e3 * lat.onnxruntime_s:.1f} ms"
         )
+    return 0
+
+
+def export_weights(checkpoint_arg: str, out: str) -> int:
+    """The slim checkpoint of ``checkpoint_arg`` (a training run's, too) at ``out``."""
+    from pathlib import Path
+
+    from egonemo.model.estimator import MoDEstimator, load_checkpoint, save_checkpoint
+    from egonemo.pretrained import resolve_checkpoint, sha256_of
+
+    checkpoint = resolve_checkpoint(checkpoint_arg)
+    payload, config = load_checkpoint(checkpoint)
+    model = MoDEstimator.from_checkpoint(checkpoint, device="cpu").model
+    target = Path(out)
+    save_checkpoint(
+        target,
+        model,
+        config,
+        seed=payload["seed"],
+        step=payload["step"],
+        data_manifest_hash=payload.get("data_manifest_hash"),
+    )
+    size_mb = target.stat().st_size / 1e6
+    print(f"wrote {target} ({size_mb:.2f} MB, step {payload['step']}): sha256 {sha256_of(target)}")
     return 0

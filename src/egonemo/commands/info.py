@@ -45,6 +45,11 @@ def run(args: argparse.Namespace) -> int:
         ("data dir", f"{data_dir()}  (set EGONEMO_DATA_DIR to change)"),
         ("cache dir", f"{cache_dir()}  (set EGONEMO_CACHE_DIR to change)"),
     ]
+    from egonemo.pretrained import PRETRAINED, pretrained_dir
+
+    for name, entry in PRETRAINED.items():
+        found = "" if (pretrained_dir() / entry.file).is_file() else "  (file missing!)"
+        rows.append((f"pretrained:{name}", f"{entry.summary}{found}"))
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         print(f"{key:<{width}}  {value}")

@@ -5,7 +5,11 @@
 #   egonemo preprocess --data data/pretrained-world --out data/pretrained-cache --workers 2
 #   egonemo train --config configs/pretrained.yaml --data data/pretrained-cache --out runs/pretrained
 #   egonemo train ... --resume          (after an interruption: continues from last.ckpt)
-# The final weights (last.ckpt, the end of the cosine decay) are what ships.
+# The final weights (last.ckpt, the end of the cosine decay) are what ships. The shipped run
+# was started with 28 epochs and shortened on resume (--set run.max_epochs=24 at step 5,000,
+# then 20 at step 7,000: the cosine is recomputed over the new length) when this 2-core CPU
+# proved slower than planned; run as written, this config follows one cosine over 20 epochs
+# (14,020 steps on that world). docs/pretrained.md, "Training".
 experiment:
   # The preset this config started from (informational).
   name: motion-gs-freq-pni
@@ -120,7 +124,7 @@ experiment:
     # Scans per batch.
     batch_size: 8
     # Training epochs.
-    epochs: 28
+    epochs: 20
     # Learning rate over the run: ``constant`` (the paper states no schedule) or ``cosine``
     # decay to ``lr_final_fraction · lr`` at the last step.
     schedule: cosine

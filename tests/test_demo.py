@@ -86,7 +86,7 @@ def test_committed_pretrained_configs_are_the_cpu_recipe_on_a_world_of_many_rigs
     configs = Path(__file__).parents[1] / "configs"
     recipe = load_config(TrainConfig, configs / "cpu-recipe.yaml").experiment
     train = load_config(TrainConfig, configs / "pretrained.yaml").experiment
-    assert train == dataclasses.replace(recipe, optim=dataclasses.replace(recipe.optim, epochs=28))
+    assert train == dataclasses.replace(recipe, optim=dataclasses.replace(recipe.optim, epochs=20))
     world = load_config(SimulateConfig, configs / "pretrained-world.yaml")
     assert world.locations >= 300 and world.sensors.perturbs
     assert set(world.sensors.rigs) == {"jrdb", "vlp16", "hdl32", "os1-64"}

@@ -34,8 +34,15 @@ class PretrainedModel(NamedTuple):
     """One line for ``egonemo info`` and the messages that name it."""
 
 
-PRETRAINED: dict[str, PretrainedModel] = {}
-"""The packaged models by name (filled in below, when a model is packaged)."""
+PRETRAINED: dict[str, PretrainedModel] = {
+    "egonemo-synth": PretrainedModel(
+        file="egonemo-synth.pt",
+        sha256="47677d394311716d0a68192382a1e62c12434916b302058d3e03695b6ba2fdf3",
+        summary="CPU recipe, 14,020 steps on 320 synthetic places seen by 4 LiDAR rigs "
+        "(docs/pretrained.md)",
+    ),
+}
+"""The packaged models by name."""
 
 DEFAULT = "egonemo-synth"
 """The model a command uses when it is given no ``--checkpoint``."""

@@ -178,3 +178,35 @@ def test_export_weights_writes_the_slim_file_a_packaged_model_is(
     est = MoDEstimator.from_checkpoint(out)
     for key, value in model.state_dict().items():
         assert torch.equal(est.model.state_dict()[key], value)
+
+
+def _corridor(yaw: float, rng: np.random.Generator) -> np.ndarray:
+    """A straight 3 m corridor through the sensor along ``yaw``: floor and two walls."""
+    n = 20000
+    x = np.concatenate([rng.uniform(-10, 10, n), rng.uniform(-10, 10, n)])
+    y = np.concatenate([rng.uniform(-1.5, 1.5, n), np.where(rng.random(n) < 0.5, -1.5, 1.5)])
+    z = np.concatenate([np.full(n, -NOMINAL_BASE_HEIGHT_M), rng.uniform(-0.74, 1.5, n)])
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.column_stack([c * x - s * y, s * x + c * y, z, np.full(2 * n, 50.0)]).astype(
+        np.float32
+    )
+
+
+def test_the_shipped_model_is_intact_small_and_walks_along_a_corridor() -> None:
+    """The packaged file passes its hash, fits the 20 MB budget, and reads geometry: in a
+    bare corridor (floor and two walls, simpler than any simulated place) at three headings,
+    its modes along the centre line point along the corridor, one way or the other."""
+    path = pretrained.pretrained_checkpoint()
+    assert path.stat().st_size <= 20e6
+    est = MoDEstimator.pretrained(device="cpu")
+    assert est.config.model.backbone.output_stride == 2
+    rng = np.random.default_rng(0)
+    for yaw in (0.0, 0.6, 1.2):
+        t = np.linspace(-4.0, 4.0, 9)
+        mix = est.estimate(_corridor(yaw, rng)).query(
+            np.column_stack([np.cos(yaw) * t, np.sin(yaw) * t])
+        )
+        arrays = mix.to_numpy()
+        off = np.abs(np.angle(np.exp(1j * (arrays.mean_heading_rad - yaw))))
+        along = np.minimum(off, np.pi - off) < np.radians(30.0)
+        assert ((arrays.weights * along).sum(axis=1) >= 0.8).all(), yaw

@@ -271,7 +271,9 @@ def verify_export(
             freq_d = max(freq_d, float(np.abs(outs[1] - freq).max()))
         mix = model.motion(bev, xy[None])
         raw = model.motion_head(bev, xy[None])[0]
-        got = motion.run(None, {"bev": outs[0], "xy": xy.numpy()})
+        # the same features into both, so this checks the motion graph alone (the encoder
+        # graph is checked above; its 1e-6 differences grow through a trained MLP)
+        got = motion.run(None, {"bev": bev.numpy(), "xy": xy.numpy()})
         want = [
             raw,
             mix.log_weights[0],

@@ -100,3 +100,13 @@ def test_lean_model_exports(tmp_path: Path, make_config: Callable[..., EgoNeMoCo
     out = tmp_path / "lean.onnx"
     check = verify_export(model, export_onnx(model, out), num_scans=2, num_points=(300, 2000))
     assert check.bev <= 1e-4 and check.frequency <= 1e-4 and check.motion <= 1e-4
+
+
+def test_packaged_model_exports(tmp_path: Path) -> None:
+    # trained weights, not a random init: the graphs must still agree to 1e-4
+    from egonemo import MoDEstimator
+
+    model = MoDEstimator.pretrained(device="cpu").model
+    paths = export_onnx(model, tmp_path / "synth.onnx")
+    check = verify_export(model, paths, num_scans=2, num_points=(2000, 30000))
+    assert check.bev <= 1e-4 and check.frequency <= 1e-4 and check.motion <= 1e-4

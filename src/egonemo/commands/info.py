@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
 
     for name, entry in PRETRAINED.items():
         found = "" if (pretrained_dir() / entry.file).is_file() else "  (file missing!)"
-        rows.append((f"pretrained:{name}", f"{entry.summary}{found}"))
+        rows.append(("model", f"pretrained:{name}: {entry.summary}{found}"))
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         print(f"{key:<{width}}  {value}")

@@ -154,7 +154,7 @@ def run_on_dataset(args: argparse.Namespace, cfg: PredictConfig) -> int:
     sequences = open_split(args.data, split)
     field_of_scan = None
     fixed = None
-    if args.cliff_map is None and (needs_map or args.checkpoint is not None):
+    if args.checkpoint is not None or (needs_map and args.cliff_map is None):
         estimator = load_estimator(args.checkpoint, "auto")
         field_of_scan = functools.partial(estimator.estimate, padding=cfg.padding)
     elif args.cliff_map is not None:

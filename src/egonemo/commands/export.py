@@ -82,12 +82,13 @@ def export_weights(checkpoint_arg: str, out: str) -> int:
     """The slim checkpoint of ``checkpoint_arg`` (a training run's, too) at ``out``."""
     from pathlib import Path
 
-    from egonemo.model.estimator import MoDEstimator, load_checkpoint, save_checkpoint
+    from egonemo.model.estimator import load_checkpoint, save_checkpoint
+    from egonemo.model.network import EgoNeMo
     from egonemo.pretrained import resolve_checkpoint, sha256_of
 
-    checkpoint = resolve_checkpoint(checkpoint_arg)
-    payload, config = load_checkpoint(checkpoint)
-    model = MoDEstimator.from_checkpoint(checkpoint, device="cpu").model
+    payload, config = load_checkpoint(resolve_checkpoint(checkpoint_arg))
+    model = EgoNeMo(config.model)
+    model.load_state_dict(payload["state_dict"], strict=True)  # read once, not twice
     target = Path(out)
     save_checkpoint(
         target,

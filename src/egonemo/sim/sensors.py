@@ -50,22 +50,23 @@ def _upper_z() -> float:
     return float(JRDB_CALIBRATION["upper_velodyne"].base_T_lidar()[2, 3])
 
 
-def _rig_pattern(name: str, base: LidarConfig) -> list[tuple[LidarConfig, FloatArray]]:
-    """The nominal sensors of a named rig: (beam pattern, base_T_sensor)."""
+def _rig_pattern(name: str, base: LidarConfig) -> tuple[Sensor, ...]:
+    """The nominal sensors of a named rig."""
+    if name == "jrdb":
+        return jrdb_sensors(base)
     upper = np.eye(4)
     upper[2, 3] = _upper_z()
-    if name == "jrdb":
-        return [(base, JRDB_CALIBRATION[lidar].base_T_lidar()) for lidar in LIDARS]
     if name == "vlp16":
-        return [(replace(base, azimuth_step_deg=_vlp16_step(10.0)), upper)]
+        return (Sensor(replace(base, azimuth_step_deg=_vlp16_step(10.0)), upper),)
     if name == "hdl32":
         elevations = tuple(float(e) for e in np.linspace(-30.67, 10.67, 32))
-        # HDL-32E at 10 Hz: 0.16° between firings (2,250 a turn); its range is 80-100 m
-        return [(replace(base, elevations_deg=elevations, azimuth_step_deg=0.16), upper)]
+        # HDL-32E at 10 Hz: 0.16° between firings (2,250 a turn)
+        return (Sensor(replace(base, elevations_deg=elevations, azimuth_step_deg=0.16), upper),)
     if name == "os1-64":
         elevations = tuple(float(e) for e in np.linspace(-16.6, 16.6, 64))
         # Ouster OS1-64 in its 1024 × 10 Hz mode; range noise ±3 cm (1σ ≈ 1.5 cm) as the VLP-16's
-        return [(replace(base, elevations_deg=elevations, azimuth_step_deg=360.0 / 1024), upper)]
+        pattern = replace(base, elevations_deg=elevations, azimuth_step_deg=360.0 / 1024)
+        return (Sensor(pattern, upper),)
     raise ConfigError(f"sensors.rigs: '{name}' is unknown; known: {', '.join(RIGS)}")
 
 

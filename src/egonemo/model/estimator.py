@@ -38,6 +38,7 @@ from egonemo.field import mixture_log_prob
 from egonemo.mixture import SWGMM, check_query_shapes
 from egonemo.model.bev import BEVGrid, Padding, bilinear_sample
 from egonemo.model.heads import mixture_raw
+from egonemo.model.inference import optimize_for_inference
 from egonemo.model.network import EgoNeMo
 from egonemo.model.presets import EgoNeMoConfig
 
@@ -349,24 +350,44 @@ class LidarMoDField:
 class MoDEstimator:
     """A trained EgoNeMo in evaluation mode, ready to map scans to MoD fields."""
 
-    def __init__(self, model: EgoNeMo, config: EgoNeMoConfig, device: torch.device) -> None:
+    def __init__(
+        self,
+        model: EgoNeMo,
+        config: EgoNeMoConfig,
+        device: torch.device,
+        optimize: bool = True,
+    ) -> None:
+        """``optimize``: estimate with the inference form of the model (BatchNorm folded, the
+        pillars in one compiled pass: :func:`~egonemo.model.inference.optimize_for_inference`,
+        the same outputs within 1e-5); False runs the eager modules as trained."""
         self.model = model.to(device).eval()
+        """The network as trained (eval mode): its weights, config and state dict."""
         self.config = config
         self.device = device
+        self.inference_model = optimize_for_inference(self.model) if optimize else self.model
+        """What :meth:`estimate` runs: ``model`` itself, or its inference form."""
 
     @classmethod
     def from_model(
-        cls, model: EgoNeMo, config: EgoNeMoConfig, device: str | torch.device | None = None
+        cls,
+        model: EgoNeMo,
+        config: EgoNeMoConfig,
+        device: str | torch.device | None = None,
+        optimize: bool = True,
     ) -> MoDEstimator:
         """Wrap an in-memory model (by default on the device its weights are on)."""
         dev = next(model.parameters()).device if device is None else resolve_device(device)
-        return cls(model, config, dev)
+        return cls(model, config, dev, optimize)
 
     @classmethod
     def from_checkpoint(
-        cls, path: str | os.PathLike[str], device: str | torch.device = "cpu"
+        cls,
+        path: str | os.PathLike[str],
+        device: str | torch.device = "cpu",
+        optimize: bool = True,
     ) -> MoDEstimator:
-        """Load a checkpoint written by :func:`save_checkpoint`; ``device`` may be ``"auto"``."""
+        """Load a checkpoint written by :func:`save_checkpoint`; ``device`` may be ``"auto"``;
+        ``optimize`` as in the constructor."""
         payload, config = load_checkpoint(path)
         model = EgoNeMo(config.model)
         try:
@@ -375,17 +396,20 @@ class MoDEstimator:
             raise CheckpointError(
                 f"checkpoint {path}: the weights do not fit the model its config describes: {err}"
             ) from err
-        return cls(model, config, resolve_device(device))
+        return cls(model, config, resolve_device(device), optimize)
 
     @classmethod
     def pretrained(
-        cls, name: str = "egonemo-synth", device: str | torch.device = "auto"
+        cls,
+        name: str = "egonemo-synth",
+        device: str | torch.device = "auto",
+        optimize: bool = True,
     ) -> MoDEstimator:
         """A model that ships with the package (:mod:`egonemo.pretrained`; its card is
         ``docs/pretrained.md``), its file checked against its recorded SHA-256."""
         from egonemo.pretrained import pretrained_checkpoint
 
-        return cls.from_checkpoint(pretrained_checkpoint(name), device=device)
+        return cls.from_checkpoint(pretrained_checkpoint(name), device=device, optimize=optimize)
 
     @torch.no_grad()
     def estimate(
@@ -401,5 +425,6 @@ class MoDEstimator:
     ) -> list[LidarMoDField]:
         """One field per scan, encoded in a single forward pass."""
         clouds = [_as_points(p, self.device) for p in scans]
-        bev = self.model.encode(clouds)  # (B, C, H, W)
-        return [LidarMoDField(self.model, bev[i : i + 1], padding) for i in range(len(clouds))]
+        model = self.inference_model
+        bev = model.encode(clouds)  # (B, C, H, W)
+        return [LidarMoDField(model, bev[i : i + 1], padding) for i in range(len(clouds))]

@@ -295,7 +295,11 @@ class Latency(NamedTuple):
     """Median seconds for one scan + its queries (encode, frequency map, mixtures)."""
 
     torch_s: float
+    """PyTorch, the eager modules."""
+    torch_optimized_s: float
+    """PyTorch, the inference form (:func:`~egonemo.model.inference.optimize_for_inference`)."""
     onnxruntime_s: float
+    """onnxruntime, the two graphs."""
 
 
 @torch.no_grad()
@@ -304,19 +308,22 @@ def measure_latency(
     paths: ExportPaths,
     num_points: int = 30000,
     num_queries: int = 100,
-    repeats: int = 5,
+    repeats: int = 20,
 ) -> Latency:
     """Median wall time of PyTorch and onnxruntime on one random scan and ``num_queries``."""
+    from egonemo.model.inference import optimize_for_inference
+
     model = float32_copy(model)
+    fast = optimize_for_inference(model)
     encoder, motion = _session(paths.encoder), _session(paths.motion)
     points = example_scan(num_points, model.grid.extent_m)
     xy = example_scan(num_queries, model.grid.extent_m, seed=1)[:, :2].contiguous()
 
-    def run_torch() -> None:
-        bev = model.encode([points])
-        if model.frequency_head is not None:
-            model.frequency(bev)
-        model.motion(bev, xy[None])
+    def run_torch(net: EgoNeMo) -> None:
+        bev = net.encode([points])
+        if net.frequency_head is not None:
+            net.frequency(bev)
+        net.motion(bev, xy[None])
 
     def run_ort() -> None:
         outs = encoder.run(None, {"points": points.numpy()})
@@ -331,4 +338,6 @@ def measure_latency(
             times.append(time.perf_counter() - start)
         return statistics.median(times)
 
-    return Latency(median(run_torch), median(run_ort))
+    return Latency(
+        median(lambda: run_torch(model)), median(lambda: run_torch(fast)), median(run_ort)
+    )

@@ -72,8 +72,9 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_latency:
         lat = measure_latency(model, paths)
         print(
-            f"latency, one scan + 100 queries (median): PyTorch {1e3 * lat.torch_s:.1f} ms, "
-            f"onnxruntime {1e3 * lat.onnxruntime_s:.1f} ms"
+            f"latency, one scan + 100 queries (median): PyTorch {1e3 * lat.torch_s:.1f} ms "
+            f"(eager), {1e3 * lat.torch_optimized_s:.1f} ms (optimised), onnxruntime "
+            f"{1e3 * lat.onnxruntime_s:.1f} ms"
         )
     return 0
 

@@ -31,8 +31,10 @@ default (``optimize=True``).
 from __future__ import annotations
 
 import copy
+import functools
 import itertools
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import numba
 import numpy as np
@@ -107,33 +109,21 @@ class CompiledPillarEncoder(nn.Module):
             if cloud.ndim != 2 or cloud.shape[1] not in (3, 4):
                 raise ValueError(f"cloud {i} must be (N, 3) or (N, 4), got {tuple(cloud.shape)}")
             points = cloud.detach().to("cpu", torch.float32).contiguous().numpy()
-            pillar_canvas(
-                points,
-                n,
-                np.float32(self.grid.half_extent_m),
-                np.float32(self.grid.cell_m),
-                np.float32(self.z_range_m[0]),
-                np.float32(self.z_range_m[1]),
-                w,
-                b,
-                canvas[i].view(n * n, self.channels).numpy(),
-            )
+            out = canvas[i].view(n * n, self.channels).numpy()
+            pillar_canvas(points, self.grid, self.z_range_m, w, b, out, torch.get_num_threads())
         return canvas.permute(0, 3, 1, 2)
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
 def pillar_canvas(
     points: np.ndarray,
-    n: int,
-    half_m: np.float32,
-    cell_m: np.float32,
-    z_lo: np.float32,
-    z_hi: np.float32,
+    grid: BEVGrid,
+    z_range_m: tuple[float, float],
     weight_t: np.ndarray,
     bias: np.ndarray,
     canvas: np.ndarray,
-) -> None:  # pragma: no cover (compiled; tested against the eager encoder)
-    """The pillar encoder of one cloud into ``canvas (n·n, C)`` (zeros on entry).
+    threads: int = 1,
+) -> None:
+    """The pillar encoder of one cloud into ``canvas (n·n, C)`` (zeros on entry), compiled.
 
     ``points (N, 3|4)`` float32 (x, y, z[, intensity]) in the base frame; ``weight_t (9, C)``
     and ``bias (C,)`` the linear layer with its BatchNorm folded in. Each kept point (inside
@@ -143,10 +133,46 @@ def pillar_canvas(
     :class:`~egonemo.model.pillars.FlatPoints` and :func:`~egonemo.model.pillars.decorate`
     (cell indices, sums in point order, the mean as total / count), so a pillar gets exactly
     the eager path's points and features; only the order of the 9 products differs from MKL's.
+
+    The second pass runs on ``threads`` threads rounded down to a power of two (the kernels
+    release the GIL), each owning the pillar columns ``ix ≡ part (mod parts)``, so no two
+    write the same canvas row.
     """
+    n = grid.num_cells
+    half, cell = np.float32(grid.half_extent_m), np.float32(grid.cell_m)
+    pillar, cell_xy, mean = _pillar_means(
+        points, n, half, cell, np.float32(z_range_m[0]), np.float32(z_range_m[1])
+    )
+    parts = 1 << (max(threads, 1).bit_length() - 1)  # a power of two: ownership by a mask
+    args = (points, pillar, cell_xy, mean, half, cell, weight_t, bias, canvas)
+    if parts == 1:
+        _pillar_max(*args, 0, 1)
+        return
+    pool = _pool(parts)
+    jobs = [pool.submit(_pillar_max, *args, part, parts) for part in range(parts)]
+    for job in jobs:
+        job.result()
+
+
+@functools.cache
+def _pool(threads: int) -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(threads, thread_name_prefix="egonemo-pillars")
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _pillar_means(
+    points: np.ndarray,
+    n: int,
+    half_m: np.float32,
+    cell_m: np.float32,
+    z_lo: np.float32,
+    z_hi: np.float32,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover (compiled; tested)
+    """Each point's flat pillar ``(N,)`` (−1: dropped) and cell ``(N, 2)`` (ix, iy), and each
+    pillar's point mean ``(n·n, 3)``."""
     num, dims = points.shape
-    channels = canvas.shape[1]
     pillar = np.full(num, -1, np.int64)
+    cell_xy = np.zeros((num, 2), np.int32)  # kept apart: no integer division in the 2nd pass
     count = np.zeros(n * n, np.float32)
     mean = np.zeros((n * n, 3), np.float32)  # sums, then means
     for i in range(num):
@@ -162,6 +188,7 @@ def pillar_canvas(
             continue
         p = int(iy) * n + int(ix)
         pillar[i] = p
+        cell_xy[i, 0], cell_xy[i, 1] = int(ix), int(iy)
         count[p] += np.float32(1.0)
         mean[p, 0] += x
         mean[p, 1] += y
@@ -170,15 +197,36 @@ def pillar_canvas(
         if count[p] > 0:
             for d in range(3):
                 mean[p, d] /= count[p]
+    return pillar, cell_xy, mean
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _pillar_max(
+    points: np.ndarray,
+    pillar: np.ndarray,
+    cell_xy: np.ndarray,
+    mean: np.ndarray,
+    half_m: np.float32,
+    cell_m: np.float32,
+    weight_t: np.ndarray,
+    bias: np.ndarray,
+    canvas: np.ndarray,
+    part: int,
+    parts: int,
+) -> None:  # pragma: no cover (compiled; tested via pillar_canvas)
+    """Decorate, map and max-reduce the points of the pillar columns ``ix ≡ part (mod parts)``,
+    ``parts`` a power of two."""
+    num, dims = points.shape
+    channels = canvas.shape[1]
     half = np.float32(0.5)
+    mask = parts - 1
     for i in range(num):
         p = pillar[i]
-        if p < 0:
+        ix, iy = cell_xy[i, 0], cell_xy[i, 1]
+        if p < 0 or (ix & mask) != part:
             continue
         x, y, z = points[i, 0], points[i, 1], points[i, 2]
         intensity = points[i, 3] if dims == 4 else np.float32(0.0)
-        iy = p // n
-        ix = p - iy * n
         dx, dy, dz = x - mean[p, 0], y - mean[p, 1], z - mean[p, 2]
         cx = x - (-half_m + (np.float32(ix) + half) * cell_m)
         cy = y - (-half_m + (np.float32(iy) + half) * cell_m)

@@ -91,3 +91,27 @@ def test_committed_pretrained_configs_are_the_cpu_recipe_on_a_world_of_many_rigs
     assert world.locations >= 300 and world.sensors.perturbs
     assert set(world.sensors.rigs) == {"jrdb", "vlp16", "hdl32", "os1-64"}
     assert held_out_families(world) == ("cafe", "doorway")
+
+
+def test_the_edge_config_is_the_packaged_recipe_with_a_smaller_network() -> None:
+    import dataclasses
+    from pathlib import Path
+
+    from egonemo.config import load_config
+    from egonemo.model.backbone import backbone_receptive_field_m
+    from egonemo.train.run import TrainConfig
+
+    configs = Path(__file__).parents[1] / "configs"
+    full = load_config(TrainConfig, configs / "pretrained.yaml")
+    edge = load_config(TrainConfig, configs / "pretrained-edge.yaml")
+    model = edge.experiment.model
+    # The same losses, optimiser, data and run settings: only the widths and depths differ.
+    assert dataclasses.replace(edge.experiment, model=full.experiment.model) == full.experiment
+    assert edge.run == full.run
+    assert model.motion_head == full.experiment.model.motion_head
+    assert model.pillars.channels == 16 and model.backbone.block_channels == (16, 32, 32)
+    assert model.frequency_head is not None and model.frequency_head.channels == (16, 16, 16)
+    rf = backbone_receptive_field_m(
+        model.backbone.block_layers, model.grid.cell_m, model.backbone.output_stride
+    )
+    assert rf == pytest.approx(11.0)  # the figure its header and docs/model.md give

@@ -6,12 +6,16 @@ Networks: ``paper`` (the paper-size "Ours": [64, 128, 256] backbone at 0.2 m, 64
 ``lean`` (the packaged ``egonemo-synth``) and ``edge`` (the packaged ``egonemo-synth-edge``,
 ``configs/pretrained-edge.yaml``); the packaged ones with their shipped weights, the paper's
 with random ones (the cost does not depend on them). The workload is the paper's "one scan +
-100 queries": :meth:`MoDEstimator.estimate` of one scan (a synthetic 60k-point scan, floor,
-walls and clutter in azimuth order, of which about 26k fall in the 20 m crop: JRDB's merged
-scans have ~57k, ~34k in the crop), the motion
+100 queries": :meth:`MoDEstimator.estimate` of one scan (by default a synthetic 36k-point room
+scan, about 30k of its points in the 20 m crop, as the simulator's JRDB-rig scans of rooms:
+34–38k points, ~90 % in the crop; ``--scan FILE`` times a scan of your own, ``.pcd``, ``.npy``
+or KITTI ``.bin`` in the base frame), the motion
 head at 100 positions, and the frequency map; the figure without the frequency map is printed
-too. ``eager`` runs the modules as trained, ``optimised`` the inference form
-(:mod:`egonemo.model.inference`); both in one run, and their outputs are compared.
+too. ``eager`` runs the modules as trained with the C library's default malloc, ``folded +
+compiled`` the inference form (:func:`~egonemo.model.inference.optimize_for_inference`) still
+with the default malloc, ``optimised`` what ``MoDEstimator`` runs: that form with freed memory
+kept for the next scan (:func:`~egonemo.model.inference.retain_freed_memory`); all in one run,
+and the outputs of eager and optimised are compared.
 
 The floor is the arithmetic at this CPU's matmul rate: FLOPs (``FlopCounterMode``: matmuls and
 convolutions, 2 per multiply-add) ÷ the GFLOP/s of a 2048² float32 ``torch.mm`` at the same
@@ -38,6 +42,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from egonemo.config import load_config
 from egonemo.model.estimator import LidarMoDField, MoDEstimator, load_checkpoint
+from egonemo.model.inference import optimize_for_inference, retain_freed_memory
 from egonemo.model.network import EgoNeMo
 from egonemo.model.presets import EgoNeMoConfig, preset
 from egonemo.pretrained import PRETRAINED, pretrained_checkpoint
@@ -48,17 +53,18 @@ QUERIES = 100
 
 
 def synthetic_scan(n: int, gen: torch.Generator) -> torch.Tensor:
-    """(n, 4) points in a 40 m radius: half floor, a third walls, the rest clutter, in azimuth
-    order (as a spinning LiDAR writes them, so that neighbouring points share pillars)."""
+    """(n, 4) points of a room-sized scan: half floor within 12 m (density ∝ 1/r, as a
+    LiDAR's rings), a third walls, the rest clutter, in azimuth order (as a spinning LiDAR
+    writes them, so that neighbouring points share pillars)."""
     n_floor, n_wall = n // 2, n // 3
     n_clutter = n - n_floor - n_wall
-    r = 40 * torch.rand(n_floor, generator=gen)  # density ∝ 1/r, as a LiDAR's rings
+    r = 12 * torch.rand(n_floor, generator=gen)
     a = 2 * math.pi * torch.rand(n_floor, generator=gen)
     floor = torch.stack([r * a.cos(), r * a.sin(), torch.full_like(r, -0.72)], 1)
     t = torch.rand(n_wall, generator=gen) * 30 - 15
     side = torch.where(torch.rand(n_wall, generator=gen) < 0.5, -3.0, 4.0)
     walls = torch.stack([t, side, torch.rand(n_wall, generator=gen) * 3 - 0.7], 1)
-    clutter = (torch.rand(n_clutter, 3, generator=gen) * 2 - 1) * torch.tensor([15, 15, 1.5])
+    clutter = (torch.rand(n_clutter, 3, generator=gen) * 2 - 1) * torch.tensor([9.9, 9.9, 1.5])
     xyz = torch.cat([floor, walls, clutter])
     xyz = xyz[torch.argsort(torch.atan2(xyz[:, 1], xyz[:, 0]))]
     return torch.cat([xyz, torch.rand(n, 1, generator=gen)], 1)
@@ -243,35 +249,62 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--networks", nargs="+", default=["paper", "lean", "edge"])
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
-    parser.add_argument("--points", type=int, default=60_000)
+    parser.add_argument("--points", type=int, default=36_000, help="synthetic scan size")
+    parser.add_argument("--scan", type=Path, help="time this scan (.pcd, .npy, .bin) instead")
     parser.add_argument("--repeats", type=int, default=40)
     parser.add_argument("--profile", action="store_true", help="also time each stage")
     args = parser.parse_args()
     gen = torch.Generator().manual_seed(0)
-    points = synthetic_scan(args.points, gen).numpy()
+    if args.scan is not None:
+        from egonemo.data.user_scan import read_scan
+
+        points = np.ascontiguousarray(read_scan(args.scan), dtype=np.float32)
+    else:
+        points = synthetic_scan(args.points, gen).numpy()
     xy = np.random.default_rng(0).uniform(-10, 10, (QUERIES, 2))
     inside = int((np.abs(points[:, :2]) < 10.0).all(1).sum())
     print(
-        f"torch {torch.__version__}, {os.cpu_count()} CPUs, a {args.points}-point scan "
+        f"torch {torch.__version__}, {os.cpu_count()} CPUs, a {len(points)}-point scan "
         f"({inside} in the crop), {QUERIES} queries; median (min) of {args.repeats}"
     )
+    # Phase 1 with the C library's default malloc: the eager model, then its folded and
+    # compiled form; phase 2 after retain_freed_memory() (process-wide, hence second): the
+    # optimised estimator as MoDEstimator builds it.
+    nets = {name: network(name) for name in args.networks}
+    rates = {}
+    default: dict[tuple[str, int], tuple[tuple[float, float], tuple[float, float]]] = {}
+    for threads in args.threads:
+        torch.set_num_threads(threads)
+        rates[threads] = matmul_gflops(), copy_gbps()
+        print(
+            f"{threads} thread(s): matmul {rates[threads][0]:.0f} GFLOP/s, copy "
+            f"{rates[threads][1]:.1f} GB/s",
+            flush=True,
+        )
+        for name, (model, cfg, _) in nets.items():
+            eager = MoDEstimator.from_model(model, cfg, "cpu", optimize=False)
+            folded = MoDEstimator.from_model(model, cfg, "cpu", optimize=False)
+            folded.inference_model = optimize_for_inference(model)  # without kept memory
+            default[name, threads] = (
+                timed(lambda: full_query(eager, points, xy, True), args.repeats),  # noqa: B023
+                timed(lambda: full_query(folded, points, xy, True), args.repeats),  # noqa: B023
+            )
+    print(f"retain_freed_memory(): {retain_freed_memory()}", flush=True)
     rows = [
-        "| network | threads | GFLOP | floor | eager | optimised | × floor | no frequency map "
-        "| max difference |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| network | threads | GFLOP | floor | eager | folded + compiled | optimised (+ kept "
+        "memory) | × floor | optimised, no frequency map | max difference |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     profiles: list[str] = []
     for threads in args.threads:
         torch.set_num_threads(threads)
-        gflops, gbps = matmul_gflops(), copy_gbps()
-        print(f"{threads} thread(s): matmul {gflops:.0f} GFLOP/s, copy {gbps:.1f} GB/s", flush=True)
-        for name in args.networks:
-            model, cfg, source = network(name)
+        gflops, gbps = rates[threads]
+        for name, (model, cfg, source) in nets.items():
             eager = MoDEstimator.from_model(model, cfg, "cpu", optimize=False)
             fast = MoDEstimator.from_model(model, cfg, "cpu")
             flops, _ = flops_of(lambda: full_query(fast, points, xy, True))  # noqa: B023
             floor_ms = flops / gflops / 1e6
-            eager_ms = timed(lambda: full_query(eager, points, xy, True), args.repeats)  # noqa: B023
+            eager_ms, folded_ms = default[name, threads]
             fast_ms = timed(lambda: full_query(fast, points, xy, True), args.repeats)  # noqa: B023
             no_freq = timed(lambda: full_query(fast, points, xy, False), args.repeats)  # noqa: B023
             diff = output_difference(eager, fast, points, xy)
@@ -279,6 +312,7 @@ def main() -> None:
             rows.append(
                 f"| {name} ({params / 1e3:.0f}k parameters, {source}) | {threads} | "
                 f"{flops / 1e9:.3f} | {floor_ms:.2f} ms | {eager_ms[0]:.2f} ({eager_ms[1]:.2f}) ms "
+                f"| {folded_ms[0]:.2f} ({folded_ms[1]:.2f}) ms "
                 f"| {fast_ms[0]:.2f} ({fast_ms[1]:.2f}) ms | {fast_ms[0] / floor_ms:.2f} | "
                 f"{no_freq[0]:.2f} ({no_freq[1]:.2f}) ms | {diff:.1e} |"
             )

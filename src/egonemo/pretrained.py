@@ -41,6 +41,12 @@ PRETRAINED: dict[str, PretrainedModel] = {
         summary="CPU recipe, 14,020 steps on 320 synthetic places seen by 4 LiDAR rigs "
         "(docs/pretrained.md)",
     ),
+    "egonemo-synth-edge": PretrainedModel(
+        file="egonemo-synth-edge.pt",
+        sha256="d080d1af47e4aa869979310d31ed54c8e9290d4bed6e18c2fb215688280107c8",
+        summary="the edge network (configs/pretrained-edge.yaml), same data and recipe; "
+        "for a few ms per scan on a CPU (docs/pretrained.md)",
+    ),
 }
 """The packaged models by name."""
 

@@ -192,13 +192,15 @@ def _corridor(yaw: float, rng: np.random.Generator) -> np.ndarray:
     )
 
 
-def test_the_shipped_model_is_intact_small_and_walks_along_a_corridor() -> None:
-    """The packaged file passes its hash, fits the 20 MB budget, and reads geometry: in a
-    bare corridor (floor and two walls, simpler than any simulated place) at three headings,
-    its modes along the centre line point along the corridor, one way or the other."""
-    path = pretrained.pretrained_checkpoint()
-    assert path.stat().st_size <= 20e6
-    est = MoDEstimator.pretrained(device="cpu")
+@pytest.mark.parametrize("name", sorted(pretrained.PRETRAINED))
+def test_the_shipped_models_are_intact_small_and_walk_along_a_corridor(name: str) -> None:
+    """Each packaged file passes its hash, fits the 20 MB budget (all of them together), and
+    reads geometry: in a bare corridor (floor and two walls, simpler than any simulated
+    place) at three headings, its modes along the centre line point along the corridor, one
+    way or the other."""
+    sizes = [pretrained.pretrained_checkpoint(n).stat().st_size for n in pretrained.PRETRAINED]
+    assert sum(sizes) <= 20e6
+    est = MoDEstimator.pretrained(name, device="cpu")
     assert est.config.model.backbone.output_stride == 2
     rng = np.random.default_rng(0)
     for yaw in (0.0, 0.6, 1.2):

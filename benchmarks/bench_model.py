@@ -11,11 +11,9 @@ scan, about 30k of its points in the 20 m crop, as the simulator's JRDB-rig scan
 34–38k points, ~90 % in the crop; ``--scan FILE`` times a scan of your own, ``.pcd``, ``.npy``
 or KITTI ``.bin`` in the base frame), the motion
 head at 100 positions, and the frequency map; the figure without the frequency map is printed
-too. ``eager`` runs the modules as trained with the C library's default malloc, ``folded +
-compiled`` the inference form (:func:`~egonemo.model.inference.optimize_for_inference`) still
-with the default malloc, ``optimised`` what ``MoDEstimator`` runs: that form with freed memory
-kept for the next scan (:func:`~egonemo.model.inference.retain_freed_memory`); all in one run,
-and the outputs of eager and optimised are compared.
+too. ``eager`` runs the modules as trained, ``optimised`` the inference form
+(:mod:`egonemo.model.inference`, what ``MoDEstimator`` runs), alternating in rounds within one
+run; their outputs are compared.
 
 The floor is the arithmetic at this CPU's matmul rate: FLOPs (``FlopCounterMode``: matmuls and
 convolutions, 2 per multiply-add) ÷ the GFLOP/s of a 2048² float32 ``torch.mm`` at the same
@@ -42,7 +40,6 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from egonemo.config import load_config
 from egonemo.model.estimator import LidarMoDField, MoDEstimator, load_checkpoint
-from egonemo.model.inference import optimize_for_inference, retain_freed_memory
 from egonemo.model.network import EgoNeMo
 from egonemo.model.presets import EgoNeMoConfig, preset
 from egonemo.pretrained import PRETRAINED, pretrained_checkpoint
@@ -107,6 +104,23 @@ def timed(fn: Callable[[], object], repeats: int, warmup: int = 3) -> tuple[floa
         fn()
         times.append(time.perf_counter() - start)
     return 1e3 * statistics.median(times), 1e3 * min(times)
+
+
+def timed_all(fn: Callable[[], object], repeats: int, warmup: int = 3) -> list[float]:
+    """Every wall time in ms."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(1e3 * (time.perf_counter() - start))
+    return times
+
+
+def summary(times_ms: list[float]) -> tuple[float, float]:
+    """Median and minimum."""
+    return statistics.median(times_ms), min(times_ms)
 
 
 def matmul_gflops() -> float:
@@ -251,7 +265,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--points", type=int, default=36_000, help="synthetic scan size")
     parser.add_argument("--scan", type=Path, help="time this scan (.pcd, .npy, .bin) instead")
-    parser.add_argument("--repeats", type=int, default=40)
+    parser.add_argument("--repeats", type=int, default=20, help="runs per round")
+    parser.add_argument("--rounds", type=int, default=5, help="eager/optimised alternations")
     parser.add_argument("--profile", action="store_true", help="also time each stage")
     args = parser.parse_args()
     gen = torch.Generator().manual_seed(0)
@@ -265,54 +280,39 @@ def main() -> None:
     inside = int((np.abs(points[:, :2]) < 10.0).all(1).sum())
     print(
         f"torch {torch.__version__}, {os.cpu_count()} CPUs, a {len(points)}-point scan "
-        f"({inside} in the crop), {QUERIES} queries; median (min) of {args.repeats}"
+        f"({inside} in the crop), {QUERIES} queries; median (min) of {args.rounds} × {args.repeats}"
     )
-    # Phase 1 with the C library's default malloc: the eager model, then its folded and
-    # compiled form; phase 2 after retain_freed_memory() (process-wide, hence second): the
-    # optimised estimator as MoDEstimator builds it.
-    nets = {name: network(name) for name in args.networks}
-    rates = {}
-    default: dict[tuple[str, int], tuple[tuple[float, float], tuple[float, float]]] = {}
-    for threads in args.threads:
-        torch.set_num_threads(threads)
-        rates[threads] = matmul_gflops(), copy_gbps()
-        print(
-            f"{threads} thread(s): matmul {rates[threads][0]:.0f} GFLOP/s, copy "
-            f"{rates[threads][1]:.1f} GB/s",
-            flush=True,
-        )
-        for name, (model, cfg, _) in nets.items():
-            eager = MoDEstimator.from_model(model, cfg, "cpu", optimize=False)
-            folded = MoDEstimator.from_model(model, cfg, "cpu", optimize=False)
-            folded.inference_model = optimize_for_inference(model)  # without kept memory
-            default[name, threads] = (
-                timed(lambda: full_query(eager, points, xy, True), args.repeats),  # noqa: B023
-                timed(lambda: full_query(folded, points, xy, True), args.repeats),  # noqa: B023
-            )
-    print(f"retain_freed_memory(): {retain_freed_memory()}", flush=True)
     rows = [
-        "| network | threads | GFLOP | floor | eager | folded + compiled | optimised (+ kept "
-        "memory) | × floor | optimised, no frequency map | max difference |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| network | threads | GFLOP | floor | eager | optimised | × floor | optimised, no "
+        "frequency map | max difference |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     profiles: list[str] = []
     for threads in args.threads:
         torch.set_num_threads(threads)
-        gflops, gbps = rates[threads]
-        for name, (model, cfg, source) in nets.items():
+        gflops, gbps = matmul_gflops(), copy_gbps()
+        print(f"{threads} thread(s): matmul {gflops:.0f} GFLOP/s, copy {gbps:.1f} GB/s", flush=True)
+        for name in args.networks:
+            model, cfg, source = network(name)
             eager = MoDEstimator.from_model(model, cfg, "cpu", optimize=False)
             fast = MoDEstimator.from_model(model, cfg, "cpu")
             flops, _ = flops_of(lambda: full_query(fast, points, xy, True))  # noqa: B023
             floor_ms = flops / gflops / 1e6
-            eager_ms, folded_ms = default[name, threads]
-            fast_ms = timed(lambda: full_query(fast, points, xy, True), args.repeats)  # noqa: B023
-            no_freq = timed(lambda: full_query(fast, points, xy, False), args.repeats)  # noqa: B023
+            # Eager and optimised alternate in rounds: this VM's speed drifts by tens of
+            # per cent over minutes, and a ratio is only fair within one stretch of time.
+            eager_t: list[float] = []
+            fast_t: list[float] = []
+            nofreq_t: list[float] = []
+            for _ in range(args.rounds):
+                eager_t += timed_all(lambda: full_query(eager, points, xy, True), args.repeats)  # noqa: B023
+                fast_t += timed_all(lambda: full_query(fast, points, xy, True), args.repeats)  # noqa: B023
+                nofreq_t += timed_all(lambda: full_query(fast, points, xy, False), args.repeats)  # noqa: B023
+            eager_ms, fast_ms, no_freq = (summary(t) for t in (eager_t, fast_t, nofreq_t))
             diff = output_difference(eager, fast, points, xy)
             params = sum(p.numel() for p in model.parameters())
             rows.append(
                 f"| {name} ({params / 1e3:.0f}k parameters, {source}) | {threads} | "
                 f"{flops / 1e9:.3f} | {floor_ms:.2f} ms | {eager_ms[0]:.2f} ({eager_ms[1]:.2f}) ms "
-                f"| {folded_ms[0]:.2f} ({folded_ms[1]:.2f}) ms "
                 f"| {fast_ms[0]:.2f} ({fast_ms[1]:.2f}) ms | {fast_ms[0] / floor_ms:.2f} | "
                 f"{no_freq[0]:.2f} ({no_freq[1]:.2f}) ms | {diff:.1e} |"
             )

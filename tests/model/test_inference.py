@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import platform
 from collections.abc import Callable
 
 import numpy as np
@@ -16,7 +15,6 @@ from egonemo.model.inference import (
     fold_batchnorm,
     optimize_for_inference,
     pillar_canvas,
-    retain_freed_memory,
 )
 from egonemo.model.network import EgoNeMo
 from egonemo.model.pillars import PillarEncoder
@@ -171,8 +169,3 @@ def test_pillar_pass_is_the_same_on_several_threads(
     assert np.count_nonzero(canvases[0]) > 0
     for canvas in canvases[1:]:
         np.testing.assert_array_equal(canvas, canvases[0])  # each pillar in one thread's order
-
-
-@pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="mallopt is glibc's")
-def test_freed_memory_is_kept_where_the_c_library_is_glibc() -> None:
-    assert retain_freed_memory() is True

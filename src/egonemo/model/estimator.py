@@ -38,7 +38,7 @@ from egonemo.field import mixture_log_prob
 from egonemo.mixture import SWGMM, check_query_shapes
 from egonemo.model.bev import BEVGrid, Padding, bilinear_sample
 from egonemo.model.heads import mixture_raw
-from egonemo.model.inference import optimize_for_inference, retain_freed_memory
+from egonemo.model.inference import optimize_for_inference
 from egonemo.model.network import EgoNeMo
 from egonemo.model.presets import EgoNeMoConfig
 
@@ -359,16 +359,12 @@ class MoDEstimator:
     ) -> None:
         """``optimize``: estimate with the inference form of the model (BatchNorm folded, the
         pillars in one compiled pass: :func:`~egonemo.model.inference.optimize_for_inference`,
-        the same outputs within 1e-5) and keep freed memory for the next scan
-        (:func:`~egonemo.model.inference.retain_freed_memory`, process-wide, glibc only);
-        False runs the eager modules as trained and changes nothing else."""
+        the same outputs within 1e-5); False runs the eager modules as trained."""
         self.model = model.to(device).eval()
         """The network as trained (eval mode): its weights, config and state dict."""
         self.config = config
         self.device = device
         self.inference_model = optimize_for_inference(self.model) if optimize else self.model
-        if optimize and device.type == "cpu":
-            retain_freed_memory()
         """What :meth:`estimate` runs: ``model`` itself, or its inference form."""
 
     @classmethod

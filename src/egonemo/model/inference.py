@@ -19,16 +19,13 @@ What it changes, and why each (``benchmarks/RESULTS.md``, "Inference", measured 
   one core. Written by hand because no library does PointPillars' dense scatter on a CPU
   without compiled extensions (spconv, mmcv, torch_scatter), and numba is already used here.
 
-- **Freed memory kept for reuse** (:func:`retain_freed_memory`, glibc only): each forward
-  allocates the same few MB of feature maps, and glibc's malloc hands large blocks back to
-  the kernel when they are freed, so the next scan pays a page fault per 4 kB again. Raising
-  its mmap and trim thresholds keeps them in the heap: the edge network's scan + 100 queries
-  went from ~7.5 to ~3.9 ms on two cores (``benchmarks/RESULTS.md``). PyTorch's CPU tuning
-  guide gives the same advice (a caching allocator such as jemalloc or tcmalloc).
-
 Tried and not kept (measured on this CPU, torch 2.13): ``torch.compile`` (inductor with
 freezing) was slower than the folded eager model and 4e-2 off in the outputs; TorchScript's
-``freeze`` + ``optimize_for_inference`` cannot script the backbone's ``interpolate``.
+``freeze`` + ``optimize_for_inference`` cannot script the backbone's ``interpolate``; oneDNN's
+fused conv + ReLU (``torch.ops.mkldnn._convolution_pointwise``) was no faster at these sizes;
+the pillar pass on two threads was slower than on one (torch's OpenMP workers spin after each
+op and compete with it); keeping freed memory in glibc's heap (``mallopt``) was within the
+noise of glibc's own adaptive threshold (a fixed 128 kB threshold is ~40 % slower).
 
 The inference form is for evaluation mode only: it has no BatchNorm left to train and its
 pillar pass has no gradient. :class:`~egonemo.model.estimator.MoDEstimator` uses it by
@@ -38,7 +35,6 @@ default (``optimize=True``).
 from __future__ import annotations
 
 import copy
-import ctypes
 import functools
 import itertools
 from collections.abc import Sequence
@@ -251,30 +247,6 @@ def _pillar_max(
             v = ((a + b) + (c + d)) + e
             old = canvas[p, j]
             canvas[p, j] = v if v > old else old
-
-
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt parameters (malloc.h)
-
-
-@functools.cache
-def retain_freed_memory(mmap_threshold_bytes: int = 256 << 20) -> bool:
-    """Tell glibc's malloc to serve blocks below ``mmap_threshold_bytes`` from its heap and to
-    keep freed heap memory (trim threshold twice that) instead of returning it to the kernel.
-
-    Process-wide and once per threshold; True when it was applied, False where the C library
-    is not glibc (macOS, musl: nothing is changed). What it costs: the process keeps its peak
-    heap (for these networks tens of MB) instead of shrinking after each scan.
-    """
-    try:
-        libc = ctypes.CDLL(None)
-        libc.gnu_get_libc_version  # noqa: B018 (raises AttributeError where it is not glibc)
-    except (OSError, AttributeError):
-        return False
-    trim = min(2 * mmap_threshold_bytes, 2**31 - 1)
-    return bool(
-        libc.mallopt(_M_MMAP_THRESHOLD, mmap_threshold_bytes) == 1
-        and libc.mallopt(_M_TRIM_THRESHOLD, trim) == 1
-    )
 
 
 def optimize_for_inference(model: EgoNeMo) -> EgoNeMo:

@@ -1,21 +1,24 @@
 """A trained EgoNeMo in its inference form: BatchNorm folded into the convolutions and the pillar
-encoder as one compiled pass over the points. The same function as the eager model (outputs
-equal within 1e-5, tested), at a fraction of the CPU time.
+encoder as one compiled pass over the points. The same function as the eager model, at a
+fraction of the CPU time: BEV features and frequency maps within 1e-5 (tested; 3e-6 on the
+packaged models), mixture parameters within 6e-6 except the mean headings, an ``atan2`` of the
+head's 2-vectors that amplifies rounding where a vector is short (5e-5 rad).
 
     fast = optimize_for_inference(model)        # a new module; ``model`` is untouched
     bev = fast.encode(clouds)                    # as model.encode(clouds)
 
-What it changes, and why each (``benchmarks/RESULTS.md``, "Inference", measured per stage):
+What it changes, and why each (measured per stage in ``benchmarks/RESULTS.md``, "Inference on
+the CPU"):
 
 - **BatchNorm folded** into the conv (or transposed conv) before it
   (:func:`torch.nn.utils.fusion.fuse_conv_bn_eval`; the BatchNorm becomes an ``Identity``):
-  one op fewer per layer and one pass less over each feature map. On the paper's network this
-  alone takes a 2-thread forward from ~1.45× to ~1.1× its FLOP floor.
+  one op fewer per layer and one pass less over each feature map. It brings the paper's
+  network from 1.22× to 1.15× its FLOP floor on two threads (1.16× to 1.09× on one).
 - **The pillar encoder in one pass** (:func:`pillar_canvas`, numba): the eager path builds the
   9 decorated features with a dozen torch ops over all points (masks, ``index_add``, gathers,
   ``cat``), then a matmul and a ``scatter_reduce`` into the canvas; here one loop counts the
   pillars, a second decorates each point, applies the folded linear layer and keeps the
-  per-pillar max, straight into the channels-last canvas. A 34k-point scan: ~6.5 ms → ~1 ms on
+  per-pillar max, straight into the channels-last canvas. A 34k-point scan: ~6.5 ms → ~1.2 ms on
   one core. Written by hand because no library does PointPillars' dense scatter on a CPU
   without compiled extensions (spconv, mmcv, torch_scatter), and numba is already used here.
 

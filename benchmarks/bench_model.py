@@ -96,14 +96,7 @@ def _with_statistics(model: EgoNeMo) -> EgoNeMo:
 
 def timed(fn: Callable[[], object], repeats: int, warmup: int = 3) -> tuple[float, float]:
     """Median and minimum wall time in ms."""
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return 1e3 * statistics.median(times), 1e3 * min(times)
+    return summary(timed_all(fn, repeats, warmup))
 
 
 def timed_all(fn: Callable[[], object], repeats: int, warmup: int = 3) -> list[float]:
@@ -213,20 +206,15 @@ def profile(
         2.0 * kept * 9 * c_p,
         len(points) * 16 + n_cells * c_p * 4,
     )
-    bb_flops, _ = flops_of(lambda: model.backbone(pseudo))
-    stage(
-        "backbone (convs, upsampling)",
-        lambda: model.backbone(pseudo),
-        bb_flops,
-        layer_bytes(model.backbone, lambda: model.backbone(pseudo)),
-    )
+
+    def layers_stage(name: str, module: nn.Module, fn: Callable[[], object]) -> None:
+        """A stage of layers: FLOPs counted, bytes from the layers' hooks."""
+        stage(name, fn, flops_of(fn)[0], layer_bytes(module, fn))
+
+    layers_stage("backbone (convs, upsampling)", model.backbone, lambda: model.backbone(pseudo))
     if model.frequency_head is not None:
-        fh_flops, _ = flops_of(lambda: model.frequency(bev))
-        stage(
-            "frequency head (+ sigmoid)",
-            lambda: model.frequency(bev),
-            fh_flops,
-            layer_bytes(model.frequency_head, lambda: model.frequency(bev)),
+        layers_stage(
+            "frequency head (+ sigmoid)", model.frequency_head, lambda: model.frequency(bev)
         )
     mh_flops, _ = flops_of(lambda: LidarMoDField(model, bev).query(xy))
     c = bev.shape[1]

@@ -39,10 +39,10 @@ from torch import Tensor, nn
 from torch.utils.flop_counter import FlopCounterMode
 
 from egonemo.config import load_config
-from egonemo.model.estimator import LidarMoDField, MoDEstimator, load_checkpoint
+from egonemo.model.estimator import LidarMoDField, MoDEstimator
 from egonemo.model.network import EgoNeMo
 from egonemo.model.presets import EgoNeMoConfig, preset
-from egonemo.pretrained import PRETRAINED, pretrained_checkpoint
+from egonemo.pretrained import PRETRAINED
 from egonemo.train.run import TrainConfig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -74,10 +74,8 @@ def network(name: str) -> tuple[EgoNeMo, EgoNeMoConfig, str]:
         return _with_statistics(EgoNeMo(cfg.model)), cfg, "random weights"
     packaged = {"lean": "egonemo-synth", "edge": "egonemo-synth-edge"}[name]
     if packaged in PRETRAINED:
-        payload, cfg = load_checkpoint(pretrained_checkpoint(packaged))
-        model = EgoNeMo(cfg.model)
-        model.load_state_dict(payload["state_dict"])
-        return model.eval(), cfg, f"packaged {packaged}"
+        est = MoDEstimator.pretrained(packaged, device="cpu", optimize=False)
+        return est.model, est.config, f"packaged {packaged}"
     cfg = load_config(TrainConfig, ROOT / "configs" / "pretrained-edge.yaml").experiment
     return _with_statistics(EgoNeMo(cfg.model)), cfg, "random weights (not packaged yet)"
 

@@ -14,7 +14,6 @@ from egonemo.model.inference import (
     CompiledPillarEncoder,
     fold_batchnorm,
     optimize_for_inference,
-    pillar_canvas,
 )
 from egonemo.model.network import EgoNeMo
 from egonemo.model.pillars import PillarEncoder
@@ -151,21 +150,3 @@ def test_estimator_estimates_with_the_inference_form(
         atol=1e-4,
         rtol=1e-5,
     )
-
-
-def test_pillar_pass_is_the_same_on_several_threads(
-    make_config: Callable[..., EgoNeMoConfig],
-) -> None:
-    grid = make_config().model.grid
-    rng = np.random.default_rng(4)
-    points = _cloud(rng, 5000).numpy()
-    weight_t = rng.normal(size=(9, 8)).astype(np.float32)
-    bias = rng.normal(size=8).astype(np.float32)
-    canvases = []
-    for threads in (1, 2, 3):
-        canvas = np.zeros((grid.num_cells**2, 8), np.float32)
-        pillar_canvas(points, grid, (-3.0, 5.0), weight_t, bias, canvas, threads)
-        canvases.append(canvas)
-    assert np.count_nonzero(canvases[0]) > 0
-    for canvas in canvases[1:]:
-        np.testing.assert_array_equal(canvas, canvases[0])  # each pillar in one thread's order

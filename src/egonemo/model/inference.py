@@ -38,10 +38,8 @@ default (``optimize=True``).
 from __future__ import annotations
 
 import copy
-import functools
 import itertools
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 
 import numba
 import numpy as np
@@ -51,7 +49,7 @@ from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from egonemo.model.bev import BEVGrid
 from egonemo.model.network import EgoNeMo
-from egonemo.model.pillars import PillarEncoder
+from egonemo.model.pillars import PillarEncoder, check_cloud
 
 _CONVS = (nn.Conv2d, nn.ConvTranspose2d)
 
@@ -96,10 +94,8 @@ class CompiledPillarEncoder(nn.Module):
         bn = encoder.norm
         assert bn.running_mean is not None and bn.running_var is not None
         with torch.no_grad():
-            scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)  # (C,)
-            weight_t = (encoder.linear.weight * scale[:, None]).T.contiguous()  # (9, C)
-            bias = bn.bias - scale * bn.running_mean  # (C,)
-        self.register_buffer("weight_t", weight_t.float())
+            weight, bias = encoder.folded_linear(bn.running_mean, bn.running_var)
+        self.register_buffer("weight_t", weight.T.contiguous().float())  # (9, C)
         self.register_buffer("bias", bias.float())
 
     def forward(self, clouds: Sequence[Tensor]) -> Tensor:
@@ -113,13 +109,10 @@ class CompiledPillarEncoder(nn.Module):
         canvas = torch.zeros(len(clouds), n, n, self.channels)  # (B, H, W, C)
         w, b = weight_t.numpy(), self.bias.numpy()  # type: ignore[operator]
         for i, cloud in enumerate(clouds):
-            if cloud.ndim != 2 or cloud.shape[1] not in (3, 4):
-                raise ValueError(f"cloud {i} must be (N, 3) or (N, 4), got {tuple(cloud.shape)}")
+            check_cloud(i, cloud)
             points = cloud.detach().to("cpu", torch.float32).contiguous().numpy()
             out = canvas[i].view(n * n, self.channels).numpy()
-            # One thread: torch's OpenMP workers spin for a while after each op, and a second
-            # thread of ours competing with them made the pass slower (1.8 against 1.4 ms).
-            pillar_canvas(points, self.grid, self.z_range_m, w, b, out, threads=1)
+            pillar_canvas(points, self.grid, self.z_range_m, w, b, out)
         return canvas.permute(0, 3, 1, 2)
 
 
@@ -130,7 +123,6 @@ def pillar_canvas(
     weight_t: np.ndarray,
     bias: np.ndarray,
     canvas: np.ndarray,
-    threads: int = 1,
 ) -> None:
     """The pillar encoder of one cloud into ``canvas (n·n, C)`` (zeros on entry), compiled.
 
@@ -142,30 +134,15 @@ def pillar_canvas(
     :class:`~egonemo.model.pillars.FlatPoints` and :func:`~egonemo.model.pillars.decorate`
     (cell indices, sums in point order, the mean as total / count), so a pillar gets exactly
     the eager path's points and features; only the order of the 9 products differs from MKL's.
-
-    The second pass runs on ``threads`` threads rounded down to a power of two (the kernels
-    release the GIL), each owning the pillar columns ``ix ≡ part (mod parts)``, so no two
-    write the same canvas row.
+    One thread: a second one, sharing the pillars, was slower (torch's OpenMP workers spin
+    after each op and compete with it).
     """
     n = grid.num_cells
     half, cell = np.float32(grid.half_extent_m), np.float32(grid.cell_m)
-    pillar, cell_xy, mean = _pillar_means(
+    pillar, mean = _pillar_means(
         points, n, half, cell, np.float32(z_range_m[0]), np.float32(z_range_m[1])
     )
-    parts = 1 << (max(threads, 1).bit_length() - 1)  # a power of two: ownership by a mask
-    args = (points, pillar, cell_xy, mean, half, cell, weight_t, bias, canvas)
-    if parts == 1:
-        _pillar_max(*args, 0, 1)
-        return
-    pool = _pool(parts)
-    jobs = [pool.submit(_pillar_max, *args, part, parts) for part in range(parts)]
-    for job in jobs:
-        job.result()
-
-
-@functools.cache
-def _pool(threads: int) -> ThreadPoolExecutor:
-    return ThreadPoolExecutor(threads, thread_name_prefix="egonemo-pillars")
+    _pillar_max(points, pillar, mean, n, half, cell, weight_t, bias, canvas)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -176,12 +153,10 @@ def _pillar_means(
     cell_m: np.float32,
     z_lo: np.float32,
     z_hi: np.float32,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover (compiled; tested)
-    """Each point's flat pillar ``(N,)`` (−1: dropped) and cell ``(N, 2)`` (ix, iy), and each
-    pillar's point mean ``(n·n, 3)``."""
+) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover (compiled; tested via pillar_canvas)
+    """Each point's flat pillar ``(N,)`` (−1: dropped) and each pillar's point mean ``(n·n, 3)``."""
     num, dims = points.shape
     pillar = np.full(num, -1, np.int64)
-    cell_xy = np.zeros((num, 2), np.int32)  # kept apart: no integer division in the 2nd pass
     count = np.zeros(n * n, np.float32)
     mean = np.zeros((n * n, 3), np.float32)  # sums, then means
     for i in range(num):
@@ -197,7 +172,6 @@ def _pillar_means(
             continue
         p = int(iy) * n + int(ix)
         pillar[i] = p
-        cell_xy[i, 0], cell_xy[i, 1] = int(ix), int(iy)
         count[p] += np.float32(1.0)
         mean[p, 0] += x
         mean[p, 1] += y
@@ -206,34 +180,31 @@ def _pillar_means(
         if count[p] > 0:
             for d in range(3):
                 mean[p, d] /= count[p]
-    return pillar, cell_xy, mean
+    return pillar, mean
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _pillar_max(
     points: np.ndarray,
     pillar: np.ndarray,
-    cell_xy: np.ndarray,
     mean: np.ndarray,
+    n: int,
     half_m: np.float32,
     cell_m: np.float32,
     weight_t: np.ndarray,
     bias: np.ndarray,
     canvas: np.ndarray,
-    part: int,
-    parts: int,
 ) -> None:  # pragma: no cover (compiled; tested via pillar_canvas)
-    """Decorate, map and max-reduce the points of the pillar columns ``ix ≡ part (mod parts)``,
-    ``parts`` a power of two."""
+    """Decorate, map and max-reduce every kept point into its pillar's canvas row."""
     num, dims = points.shape
     channels = canvas.shape[1]
     half = np.float32(0.5)
-    mask = parts - 1
     for i in range(num):
         p = pillar[i]
-        ix, iy = cell_xy[i, 0], cell_xy[i, 1]
-        if p < 0 or (ix & mask) != part:
+        if p < 0:
             continue
+        iy = p // n
+        ix = p - iy * n
         x, y, z = points[i, 0], points[i, 1], points[i, 2]
         intensity = points[i, 3] if dims == 4 else np.float32(0.0)
         dx, dy, dz = x - mean[p, 0], y - mean[p, 1], z - mean[p, 2]

@@ -45,6 +45,12 @@ from egonemo.model.bev import BEVGrid
 NUM_POINT_FEATURES = 9
 
 
+def check_cloud(index: int, cloud: Tensor) -> None:
+    """Raise ValueError unless cloud ``index`` of a batch is ``(N, 3)`` or ``(N, 4)``."""
+    if cloud.ndim != 2 or cloud.shape[1] not in (3, 4):
+        raise ValueError(f"cloud {index} must be (N, 3) or (N, 4), got {tuple(cloud.shape)}")
+
+
 class FlatPoints:
     """The clouds of a batch, concatenated and cropped, with each point's flat pillar index."""
 
@@ -63,8 +69,7 @@ class FlatPoints:
         device = clouds[0].device
         parts, batch_ids = [], []
         for b, cloud in enumerate(clouds):
-            if cloud.ndim != 2 or cloud.shape[1] not in (3, 4):
-                raise ValueError(f"cloud {b} must be (N, 3) or (N, 4), got {tuple(cloud.shape)}")
+            check_cloud(b, cloud)
             cloud = cloud.to(device=device, dtype=torch.float32)
             if cloud.shape[1] == 3:
                 cloud = torch.cat([cloud, cloud.new_zeros(len(cloud), 1)], dim=1)
@@ -172,8 +177,15 @@ class PillarEncoder(nn.Module):
         else:
             assert bn.running_mean is not None and bn.running_var is not None
             mean, var = bn.running_mean, bn.running_var
+        weight, bias = self.folded_linear(mean, var)
+        return torch.addmm(bias, feats, weight.T)
+
+    def folded_linear(self, mean: Tensor, var: Tensor) -> tuple[Tensor, Tensor]:
+        """The linear layer with a BatchNorm of statistics ``mean, var (C,)`` folded in: weight
+        ``(C, 9)`` and bias ``(C,)``."""
+        bn = self.norm
         scale = bn.weight / torch.sqrt(var + bn.eps)  # (C,)
-        return torch.addmm(bn.bias - scale * mean, feats, (w * scale[:, None]).T)
+        return self.linear.weight * scale[:, None], bn.bias - scale * mean
 
 
 class PillarMax(torch.autograd.Function):

@@ -79,6 +79,102 @@ def fold_batchnorm(module: nn.Module) -> int:
     return folded
 
 
+def as_matmuls(module: nn.Module) -> int:
+    """Replace, in place, every 1×1 conv and every transposed conv whose kernel equals its
+    stride in an ``nn.Sequential`` of ``module`` by the same map as one matrix product
+    (:class:`PointwiseConv`, :class:`PatchConvTranspose`); returns how many.
+
+    At the sizes of a BEV map (50 × 50 cells, 16–48 channels) oneDNN's convolution primitive
+    costs 1.5–3× a matmul of the same FLOPs (measured in ``benchmarks/RESULTS.md``).
+    """
+    replaced = 0
+    for seq in module.modules():
+        if not isinstance(seq, nn.Sequential):
+            continue
+        for name, layer in seq._modules.items():
+            fast: nn.Module | None = None
+            if isinstance(layer, nn.ConvTranspose2d) and PatchConvTranspose.applies(layer):
+                fast = PatchConvTranspose(layer)
+            elif isinstance(layer, nn.Conv2d) and PointwiseConv.applies(layer):
+                fast = PointwiseConv(layer)
+            if fast is not None:
+                seq._modules[name] = fast
+                replaced += 1
+    return replaced
+
+
+def _plain(layer: nn.Conv2d | nn.ConvTranspose2d) -> bool:
+    """No groups, dilation or padding: a conv whose cells do not mix beyond its kernel."""
+    return (
+        layer.groups == 1
+        and tuple(layer.dilation) == (1, 1)
+        and tuple(layer.padding) == (0, 0)
+        and layer.padding_mode == "zeros"
+    )
+
+
+class PointwiseConv(nn.Module):
+    """A 1×1, stride-1 conv (or transposed conv) as one ``addmm`` over the cells of a
+    channels-last map: ``(B·H·W, C_in) @ (C_in, C_out)``."""
+
+    def __init__(self, conv: nn.Conv2d | nn.ConvTranspose2d) -> None:
+        super().__init__()
+        if not self.applies(conv):
+            raise ValueError(f"not a plain 1×1 stride-1 conv: {conv}")
+        w = conv.weight.detach()[:, :, 0, 0]  # Conv2d (C_out, C_in); transposed (C_in, C_out)
+        weight = w if isinstance(conv, nn.ConvTranspose2d) else w.T
+        self.register_buffer("weight", weight.contiguous())  # (C_in, C_out)
+        bias = conv.bias.detach() if conv.bias is not None else weight.new_zeros(weight.shape[1])
+        self.register_buffer("bias", bias)
+
+    @staticmethod
+    def applies(conv: nn.Conv2d | nn.ConvTranspose2d) -> bool:
+        """Whether ``conv`` is a plain 1×1 conv of stride 1 (that this class replaces)."""
+        plain_t = not isinstance(conv, nn.ConvTranspose2d) or tuple(conv.output_padding) == (0, 0)
+        one = tuple(conv.kernel_size) == (1, 1) and tuple(conv.stride) == (1, 1)
+        return one and plain_t and _plain(conv)
+
+    def forward(self, x: Tensor) -> Tensor:
+        """``(B, C_in, H, W)`` → ``(B, C_out, H, W)``, channels-last."""
+        weight: Tensor = self.weight  # type: ignore[assignment]
+        b, c, h, w = x.shape
+        cells = x.permute(0, 2, 3, 1).reshape(-1, c)  # a view when x is channels-last
+        out = torch.addmm(self.bias, cells, weight)  # type: ignore[arg-type]
+        return out.view(b, h, w, -1).permute(0, 3, 1, 2)
+
+
+class PatchConvTranspose(nn.Module):
+    """A transposed conv with kernel = stride (each input cell paints its own s × s patch) as
+    one matmul ``(B·H·W, C_in) @ (C_in, s·s·C_out)`` and a rearrangement into the channels-last
+    ``(B, C_out, s·H, s·W)`` map."""
+
+    def __init__(self, conv: nn.ConvTranspose2d) -> None:
+        super().__init__()
+        if not self.applies(conv):
+            raise ValueError(f"not a transposed conv with kernel = stride: {conv}")
+        self.stride = conv.stride[0]
+        c_in, c_out = conv.weight.shape[:2]
+        weight = conv.weight.detach().permute(0, 2, 3, 1).reshape(c_in, -1)  # (C_in, s·s·C_out)
+        self.register_buffer("weight", weight.contiguous())
+        bias = conv.bias.detach() if conv.bias is not None else weight.new_zeros(c_out)
+        self.register_buffer("bias", bias)
+
+    @staticmethod
+    def applies(conv: nn.ConvTranspose2d) -> bool:
+        """Whether ``conv`` has a square kernel equal to its stride and nothing else."""
+        k, s = tuple(conv.kernel_size), tuple(conv.stride)
+        return k == s and k[0] == k[1] and tuple(conv.output_padding) == (0, 0) and _plain(conv)
+
+    def forward(self, x: Tensor) -> Tensor:
+        """``(B, C_in, H, W)`` → ``(B, C_out, s·H, s·W)``, channels-last."""
+        weight: Tensor = self.weight  # type: ignore[assignment]
+        b, c, h, w = x.shape
+        s = self.stride
+        patches = torch.mm(x.permute(0, 2, 3, 1).reshape(-1, c), weight)  # (B·H·W, s·s·C_out)
+        out = patches.view(b, h, w, s, s, -1).permute(0, 1, 3, 2, 4, 5).reshape(b, h * s, w * s, -1)
+        return out.add_(self.bias).permute(0, 3, 1, 2)  # type: ignore[arg-type]
+
+
 class CompiledPillarEncoder(nn.Module):
     """:class:`~egonemo.model.pillars.PillarEncoder` in evaluation mode as one compiled pass
     (:func:`pillar_canvas`) on the CPU; on other devices, the eager encoder's own forward."""
@@ -95,132 +191,203 @@ class CompiledPillarEncoder(nn.Module):
         assert bn.running_mean is not None and bn.running_var is not None
         with torch.no_grad():
             weight, bias = encoder.folded_linear(bn.running_mean, bn.running_var)
-        self.register_buffer("weight_t", weight.T.contiguous().float())  # (9, C)
+            point_weight, pillar_weight = split_pillar_weights(weight.T.double())
+        self.register_buffer("point_weight", point_weight.float().contiguous())  # (4, C)
+        self.register_buffer("pillar_weight", pillar_weight.float().contiguous())  # (5, C)
         self.register_buffer("bias", bias.float())
 
     def forward(self, clouds: Sequence[Tensor]) -> Tensor:
         """B clouds ``(N_b, 3|4)`` in the base frame → ``(B, C, H, W)``, channels-last."""
         if len(clouds) == 0:
             raise ValueError("need at least one point cloud")
-        weight_t: Tensor = self.weight_t  # type: ignore[assignment]
-        if weight_t.device.type != "cpu" or torch.is_grad_enabled():
+        point_weight: Tensor = self.point_weight  # type: ignore[assignment]
+        if point_weight.device.type != "cpu" or torch.is_grad_enabled():
             return self.eager(clouds)  # type: ignore[no-any-return]
         n = self.grid.num_cells
-        canvas = torch.zeros(len(clouds), n, n, self.channels)  # (B, H, W, C)
-        w, b = weight_t.numpy(), self.bias.numpy()  # type: ignore[operator]
+        canvas = torch.empty(len(clouds), n, n, self.channels)  # (B, H, W, C); all written
+        weights = (
+            point_weight.numpy(),
+            self.pillar_weight.numpy(),  # type: ignore[operator]
+            self.bias.numpy(),  # type: ignore[operator]
+        )
         for i, cloud in enumerate(clouds):
             check_cloud(i, cloud)
             points = cloud.detach().to("cpu", torch.float32).contiguous().numpy()
             out = canvas[i].view(n * n, self.channels).numpy()
-            pillar_canvas(points, self.grid, self.z_range_m, w, b, out)
+            pillar_canvas(points, self.grid, self.z_range_m, *weights, out)
         return canvas.permute(0, 3, 1, 2)
+
+
+def split_pillar_weights(weight_t: Tensor) -> tuple[Tensor, Tensor]:
+    """The linear layer on PointPillars' 9 features, ``weight_t (9, C)``, as the sum of a part
+    that varies within a pillar and one that is constant over it: ``(4, C)`` on a point's
+    (dx, dy, z, intensity), dx, dy its offset to the pillar centre, and ``(5, C)`` on the
+    pillar's (cx, cy, mx − cx, my − cy, mz), its centre and point mean.
+
+    With the features f = (x, y, z, i, x − mx, y − my, z − mz, x − cx, y − cy) and x = cx + dx:
+    w·f = (w₀ + w₄ + w₇) dx + (w₁ + w₅ + w₈) dy + (w₂ + w₆) z + w₃ i
+    + w₀ cx + w₁ cy − w₄ (mx − cx) − w₅ (my − cy) − w₆ mz.
+    The max over a pillar's points of the first part plus the second is the max of w·f, so
+    each point costs 4 products per channel instead of 9 and the mean is needed only once the
+    pillar is complete: one pass over the points.
+    """
+    w = weight_t
+    point = torch.stack([w[0] + w[4] + w[7], w[1] + w[5] + w[8], w[2] + w[6], w[3]])
+    pillar = torch.stack([w[0], w[1], -w[4], -w[5], -w[6]])
+    return point, pillar
 
 
 def pillar_canvas(
     points: np.ndarray,
     grid: BEVGrid,
     z_range_m: tuple[float, float],
-    weight_t: np.ndarray,
+    point_weight: np.ndarray,
+    pillar_weight: np.ndarray,
     bias: np.ndarray,
     canvas: np.ndarray,
 ) -> None:
-    """The pillar encoder of one cloud into ``canvas (n·n, C)`` (zeros on entry), compiled.
+    """The pillar encoder of one cloud into ``canvas (n·n, C)`` (every row written), compiled.
 
-    ``points (N, 3|4)`` float32 (x, y, z[, intensity]) in the base frame; ``weight_t (9, C)``
-    and ``bias (C,)`` the linear layer with its BatchNorm folded in. Each kept point (inside
-    the crop and the z range, finite) is decorated with PointPillars' 9 features, mapped to C
-    and max-reduced into its pillar; as the canvas starts at 0, the max is also the ReLU (and
-    an empty pillar reads 0), as in the eager encoder. The same float32 arithmetic as
-    :class:`~egonemo.model.pillars.FlatPoints` and :func:`~egonemo.model.pillars.decorate`
-    (cell indices, sums in point order, the mean as total / count), so a pillar gets exactly
-    the eager path's points and features; only the order of the 9 products differs from MKL's.
-    One thread: a second one, sharing the pillars, was slower (torch's OpenMP workers spin
-    after each op and compete with it).
+    ``points (N, 3|4)`` float32 (x, y, z[, intensity]) in the base frame; ``point_weight
+    (4, C)``, ``pillar_weight (5, C)`` (:func:`split_pillar_weights`) and ``bias (C,)`` the
+    linear layer with its BatchNorm folded in. Each kept point (inside the crop and the z
+    range, finite) is mapped to C and max-reduced into its pillar; then each pillar gets its
+    constant part, and the ReLU (an empty pillar reads 0), as in the eager encoder. The same
+    float32 cell indices and means as :class:`~egonemo.model.pillars.FlatPoints` and
+    :func:`~egonemo.model.pillars.decorate` (sums in point order, the mean as total / count), so
+    a pillar gets exactly the eager path's points; the features differ by the order of their
+    products (within 2e-6 on the packaged models). One thread: a second one, sharing the
+    pillars, was slower (torch's OpenMP workers spin after each op and compete with it).
     """
     n = grid.num_cells
-    half, cell = np.float32(grid.half_extent_m), np.float32(grid.cell_m)
-    pillar, mean = _pillar_means(
-        points, n, half, cell, np.float32(z_range_m[0]), np.float32(z_range_m[1])
+    pillar = np.empty(len(points), np.int32)
+    local = np.empty((len(points), 4), np.float32)
+    _pillar_cells(
+        points,
+        n,
+        np.float32(grid.half_extent_m),
+        np.float32(grid.cell_m),
+        np.float32(z_range_m[0]),
+        np.float32(z_range_m[1]),
+        pillar,
+        local,
     )
-    _pillar_max(points, pillar, mean, n, half, cell, weight_t, bias, canvas)
+    count = np.zeros(n * n, np.float32)
+    total = np.zeros((n * n, 3), np.float32)
+    _pillar_max(points, pillar, local, point_weight, canvas, count, total)
+    _pillar_finish(
+        n,
+        np.float32(grid.half_extent_m),
+        np.float32(grid.cell_m),
+        pillar_weight,
+        bias,
+        canvas,
+        count,
+        total,
+    )
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _pillar_means(
+def _pillar_cells(
     points: np.ndarray,
     n: int,
     half_m: np.float32,
     cell_m: np.float32,
     z_lo: np.float32,
     z_hi: np.float32,
-) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover (compiled; tested via pillar_canvas)
-    """Each point's flat pillar ``(N,)`` (−1: dropped) and each pillar's point mean ``(n·n, 3)``."""
+    pillar: np.ndarray,
+    local: np.ndarray,
+) -> None:  # pragma: no cover (compiled; tested via pillar_canvas)
+    """Each point's flat pillar ``pillar (N,)`` (−1: dropped) and ``local (N, 4)``: its offset
+    to the pillar centre, z and intensity. No point depends on another, so that this loop has
+    no branches and the scatter after it does the least per point (together 0.25 ms less than
+    one loop doing both on a 34k-point scan)."""
     num, dims = points.shape
-    pillar = np.full(num, -1, np.int64)
-    count = np.zeros(n * n, np.float32)
-    mean = np.zeros((n * n, 3), np.float32)  # sums, then means
+    half = np.float32(0.5)
     for i in range(num):
         x, y, z = points[i, 0], points[i, 1], points[i, 2]
-        finite = np.isfinite(x) and np.isfinite(y) and np.isfinite(z)
-        if dims == 4:
-            finite = finite and np.isfinite(points[i, 3])
-        if not finite or not (z >= z_lo and z < z_hi):
-            continue
-        ix = np.floor((x + half_m) / cell_m)
-        iy = np.floor((y + half_m) / cell_m)
-        if ix < 0 or ix >= n or iy < 0 or iy >= n:
-            continue
-        p = int(iy) * n + int(ix)
-        pillar[i] = p
-        count[p] += np.float32(1.0)
-        mean[p, 0] += x
-        mean[p, 1] += y
-        mean[p, 2] += z
-    for p in range(n * n):
-        if count[p] > 0:
-            for d in range(3):
-                mean[p, d] /= count[p]
-    return pillar, mean
+        intensity = points[i, 3] if dims == 4 else np.float32(0.0)
+        fx = np.floor((x + half_m) / cell_m)
+        fy = np.floor((y + half_m) / cell_m)
+        finite = np.isfinite(x) & np.isfinite(y) & np.isfinite(z) & np.isfinite(intensity)
+        inside = (z >= z_lo) & (z < z_hi) & (fx >= 0) & (fx < n) & (fy >= 0) & (fy < n)
+        keep = finite & inside
+        ix = np.int32(fx) if keep else np.int32(0)
+        iy = np.int32(fy) if keep else np.int32(0)
+        pillar[i] = iy * np.int32(n) + ix if keep else np.int32(-1)
+        local[i, 0] = x - (-half_m + (np.float32(ix) + half) * cell_m)
+        local[i, 1] = y - (-half_m + (np.float32(iy) + half) * cell_m)
+        local[i, 2] = z
+        local[i, 3] = intensity
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _pillar_max(
     points: np.ndarray,
     pillar: np.ndarray,
-    mean: np.ndarray,
-    n: int,
-    half_m: np.float32,
-    cell_m: np.float32,
-    weight_t: np.ndarray,
-    bias: np.ndarray,
+    local: np.ndarray,
+    point_weight: np.ndarray,
     canvas: np.ndarray,
+    count: np.ndarray,
+    total: np.ndarray,
 ) -> None:  # pragma: no cover (compiled; tested via pillar_canvas)
-    """Decorate, map and max-reduce every kept point into its pillar's canvas row."""
-    num, dims = points.shape
+    """The max of each pillar's point part into ``canvas``; its points' count and sum.
+
+    ``count (n·n,)`` and ``total (n·n, 3)`` are zeros on entry; a pillar's first point writes
+    its row. ``np.fmax`` rather than ``a if a > b else b``: LLVM turns the latter's store into a
+    masked vector store, which is slow on AMD's CPUs (the loop took 2.4× as long on this Zen 3).
+    """
     channels = canvas.shape[1]
-    half = np.float32(0.5)
-    for i in range(num):
+    for i in range(len(pillar)):
         p = pillar[i]
         if p < 0:
             continue
-        iy = p // n
-        ix = p - iy * n
-        x, y, z = points[i, 0], points[i, 1], points[i, 2]
-        intensity = points[i, 3] if dims == 4 else np.float32(0.0)
-        dx, dy, dz = x - mean[p, 0], y - mean[p, 1], z - mean[p, 2]
-        cx = x - (-half_m + (np.float32(ix) + half) * cell_m)
-        cy = y - (-half_m + (np.float32(iy) + half) * cell_m)
-        # Channels innermost: the loop vectorises (8 channels per AVX2 op) without fastmath;
-        # the sum is a tree, not a chain, so that its latency does not bound the loop.
-        for j in range(channels):
-            a = bias[j] + x * weight_t[0, j]
-            b = y * weight_t[1, j] + z * weight_t[2, j]
-            c = intensity * weight_t[3, j] + dx * weight_t[4, j]
-            d = dy * weight_t[5, j] + dz * weight_t[6, j]
-            e = cx * weight_t[7, j] + cy * weight_t[8, j]
-            v = ((a + b) + (c + d)) + e
-            old = canvas[p, j]
-            canvas[p, j] = v if v > old else old
+        dx, dy, z, intensity = local[i, 0], local[i, 1], local[i, 2], local[i, 3]
+        first = count[p] == 0
+        count[p] += np.float32(1.0)
+        total[p, 0] += points[i, 0]
+        total[p, 1] += points[i, 1]
+        total[p, 2] += z
+        # Channels innermost: the loop vectorises (8 channels per AVX2 op).
+        if first:
+            for j in range(channels):
+                a = dx * point_weight[0, j] + dy * point_weight[1, j]
+                canvas[p, j] = a + (z * point_weight[2, j] + intensity * point_weight[3, j])
+        else:
+            for j in range(channels):
+                a = dx * point_weight[0, j] + dy * point_weight[1, j]
+                v = a + (z * point_weight[2, j] + intensity * point_weight[3, j])
+                canvas[p, j] = np.fmax(canvas[p, j], v)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _pillar_finish(
+    n: int,
+    half_m: np.float32,
+    cell_m: np.float32,
+    pillar_weight: np.ndarray,
+    bias: np.ndarray,
+    canvas: np.ndarray,
+    count: np.ndarray,
+    total: np.ndarray,
+) -> None:  # pragma: no cover (compiled; tested via pillar_canvas)
+    """Each pillar's constant part (its centre and mean) and the ReLU; empty pillars 0."""
+    channels = canvas.shape[1]
+    half = np.float32(0.5)
+    for iy in range(n):
+        cy = -half_m + (np.float32(iy) + half) * cell_m
+        for ix in range(n):
+            p = iy * n + ix
+            c = count[p]
+            if c == 0:
+                canvas[p, :] = 0.0
+                continue
+            cx = -half_m + (np.float32(ix) + half) * cell_m
+            mx, my, mz = total[p, 0] / c - cx, total[p, 1] / c - cy, total[p, 2] / c
+            for j in range(channels):
+                a = bias[j] + cx * pillar_weight[0, j] + cy * pillar_weight[1, j]
+                b = mx * pillar_weight[2, j] + (my * pillar_weight[3, j] + mz * pillar_weight[4, j])
+                canvas[p, j] = np.fmax(canvas[p, j] + (a + b), np.float32(0.0))
 
 
 def optimize_for_inference(model: EgoNeMo) -> EgoNeMo:
@@ -234,6 +401,7 @@ def optimize_for_inference(model: EgoNeMo) -> EgoNeMo:
     for part in (fast.occupancy_encoder, fast.backbone, fast.frequency_head):
         if part is not None:
             fold_batchnorm(part)
+            as_matmuls(part)
     if fast.pillars is not None:
         fast.pillars = CompiledPillarEncoder(fast.pillars)  # type: ignore[assignment]
     return fast

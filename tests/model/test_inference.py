@@ -12,8 +12,12 @@ from torch import nn
 from egonemo.model.estimator import MoDEstimator
 from egonemo.model.inference import (
     CompiledPillarEncoder,
+    PatchConvTranspose,
+    PointwiseConv,
+    as_matmuls,
     fold_batchnorm,
     optimize_for_inference,
+    split_pillar_weights,
 )
 from egonemo.model.network import EgoNeMo
 from egonemo.model.pillars import PillarEncoder
@@ -82,6 +86,8 @@ def test_compiled_pillars_equal_the_eager_encoder(
     clouds = [_cloud(rng, 3000, columns), _cloud(rng, 40, columns)]
     clouds[0][:3] = torch.tensor([float("nan"), float("inf"), -float("inf")])[:, None]
     clouds[0][3:8] = clouds[0][8:13]  # duplicated points: the max is the same
+    clouds[0][13, columns - 1] = float("nan")  # one non-finite column drops the point
+    clouds[0][14, 2] = 1.0  # z at the range's open end: dropped
     with torch.no_grad():
         expected = eager(clouds)
         got = compiled(clouds)
@@ -128,6 +134,7 @@ def test_optimized_model_equals_the_eager_model(
         assert torch.equal(value, before[key]), key
     assert any(isinstance(m, nn.BatchNorm2d) for m in model.backbone.modules())
     assert not any(isinstance(m, nn.BatchNorm2d) for m in fast.backbone.modules())
+    assert any(isinstance(m, PatchConvTranspose) for m in fast.backbone.modules())
 
 
 def test_estimator_estimates_with_the_inference_form(
@@ -150,3 +157,56 @@ def test_estimator_estimates_with_the_inference_form(
         atol=1e-4,
         rtol=1e-5,
     )
+
+
+def test_split_pillar_weights_is_the_linear_layer_on_the_nine_features() -> None:
+    # One pillar of three points, its features built by hand as PointPillars decorates them.
+    rng = np.random.default_rng(4)
+    w = torch.as_tensor(rng.normal(size=(9, 5)))  # (9, C)
+    centre = np.array([1.3, -0.7])
+    pts = np.column_stack([centre + rng.uniform(-0.1, 0.1, (3, 2)), rng.normal(size=(3, 2))])
+    mean = pts[:, :3].mean(0)
+    feats = np.column_stack([pts, pts[:, :3] - mean, pts[:, :2] - centre])  # (3, 9)
+    expected = feats @ w.numpy()  # (3, C)
+    point, pillar = split_pillar_weights(w)
+    local = np.column_stack([pts[:, :2] - centre, pts[:, 2:]])  # dx, dy, z, i
+    constant = np.r_[centre, mean[:2] - centre, mean[2]] @ pillar.numpy()
+    np.testing.assert_allclose(local @ point.numpy() + constant, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_one_by_one_and_patch_convs_become_matmuls() -> None:
+    seq = nn.Sequential(
+        nn.Conv2d(3, 6, 1),  # → PointwiseConv
+        nn.ConvTranspose2d(6, 5, 1, bias=False),  # kernel = stride = 1 → PatchConvTranspose
+        nn.ConvTranspose2d(5, 4, 2, stride=2),  # → PatchConvTranspose
+        nn.ConvTranspose2d(4, 4, 4, stride=4, bias=False),  # → PatchConvTranspose
+        nn.Conv2d(4, 3, 3, padding=1),  # a 3×3 conv: left alone
+        nn.ConvTranspose2d(3, 2, 3, stride=2),  # kernel ≠ stride: left alone
+        nn.Conv2d(2, 2, 1, stride=2),  # strided 1×1: left alone
+    ).eval()
+    x = torch.randn(2, 3, 5, 7)
+    with torch.no_grad():
+        expected = seq(x)
+        assert as_matmuls(seq) == 4
+        kinds = [type(m).__name__ for m in seq]
+        matmuls = [
+            "PointwiseConv",
+            "PatchConvTranspose",
+            "PatchConvTranspose",
+            "PatchConvTranspose",
+        ]
+        assert kinds == [*matmuls, "Conv2d", "ConvTranspose2d", "Conv2d"]
+        head = nn.Sequential(*list(seq)[:4])
+        out = head(x.to(memory_format=torch.channels_last))
+        assert out.shape == (2, 4, 40, 56) and out.is_contiguous(memory_format=torch.channels_last)
+        torch.testing.assert_close(seq(x), expected, atol=1e-5, rtol=1e-5)  # NCHW input too
+        torch.testing.assert_close(
+            seq(x.to(memory_format=torch.channels_last)), expected, atol=1e-5, rtol=1e-5
+        )
+
+
+def test_matmul_forms_refuse_other_convs() -> None:
+    with pytest.raises(ValueError, match="1×1"):
+        PointwiseConv(nn.Conv2d(2, 2, 3))
+    with pytest.raises(ValueError, match="kernel = stride"):
+        PatchConvTranspose(nn.ConvTranspose2d(2, 2, 2, stride=2, padding=1))

@@ -37,7 +37,6 @@ from egonemo.errors import CheckpointError, EgonemoError
 from egonemo.field import mixture_log_prob
 from egonemo.mixture import SWGMM, check_query_shapes
 from egonemo.model.bev import BEVGrid, Padding, bilinear_sample
-from egonemo.model.heads import mixture_raw
 from egonemo.model.inference import optimize_for_inference
 from egonemo.model.network import EgoNeMo
 from egonemo.model.presets import EgoNeMoConfig
@@ -152,36 +151,41 @@ def _as_xy(xy: npt.ArrayLike | Tensor, device: torch.device) -> Tensor:
 
 
 @numba.njit(cache=True)
-def _raw_to_parameters(raw: np.ndarray, k: int) -> tuple[np.ndarray, ...]:  # pragma: no cover
-    """:meth:`SWGMM.from_raw`'s transforms (default clamps) for ``raw (M, 6K)``, compiled.
+def _head_to_parameters(
+    out: np.ndarray, k: int, vector: bool, frame_rad: np.ndarray
+) -> np.ndarray:  # pragma: no cover
+    """:func:`~egonemo.model.heads.mixture_raw` and :meth:`SWGMM.from_raw`'s transforms (default
+    clamps) for the motion MLP's output ``out (M, K·P)``, compiled.
 
-    Returns float64 ``(M, K)`` log-weights, mean speeds, mean headings in [0, 2π), speed and
-    heading standard deviations and correlations.
+    ``vector``: each component's heading is a 2-vector (P = 7), else an angle (P = 6);
+    ``frame_rad (M,)`` the local frame's angle added to the headings, or empty. Returns float64
+    ``(6, M, K)``: log-weights, mean speeds, mean headings in [0, 2π), speed and heading
+    standard deviations and correlations.
     """
-    m = raw.shape[0]
-    log_w = np.empty((m, k))
-    speed = np.empty((m, k))
-    heading = np.empty((m, k))
-    std_s = np.empty((m, k))
-    std_a = np.empty((m, k))
-    rho = np.empty((m, k))
+    m = out.shape[0]
+    per = 7 if vector else 6
+    params = np.empty((6, m, k))
     for i in range(m):
         top = -np.inf
         for j in range(k):
-            top = max(top, raw[i, 6 * j])
+            top = max(top, out[i, per * j])
         total = 0.0
         for j in range(k):
-            total += np.exp(raw[i, 6 * j] - top)
+            total += np.exp(out[i, per * j] - top)
         log_total = np.log(total)
         for j in range(k):
-            r = raw[i, 6 * j : 6 * j + 6]
-            log_w[i, j] = r[0] - top - log_total
-            speed[i, j] = max(r[1], 0.0) + np.log1p(np.exp(-abs(r[1])))
-            heading[i, j] = r[2] % (2.0 * np.pi)
-            std_s[i, j] = np.exp(0.5 * min(max(r[3], -10.0), 10.0))
-            std_a[i, j] = np.exp(0.5 * min(max(r[4], -10.0), 10.0))
-            rho[i, j] = 0.99 * np.tanh(r[5])
-    return log_w, speed, heading, std_s, std_a, rho
+            b = per * j
+            angle = np.arctan2(out[i, b + 3], out[i, b + 2]) if vector else out[i, b + 2]
+            if frame_rad.size:
+                angle += frame_rad[i]
+            after = b + 4 if vector else b + 3  # the log-variances and the correlation
+            params[0, i, j] = out[i, b] - top - log_total
+            params[1, i, j] = max(out[i, b + 1], 0.0) + np.log1p(np.exp(-abs(out[i, b + 1])))
+            params[2, i, j] = angle % (2.0 * np.pi)
+            params[3, i, j] = np.exp(0.5 * min(max(out[i, after], -10.0), 10.0))
+            params[4, i, j] = np.exp(0.5 * min(max(out[i, after + 1], -10.0), 10.0))
+            params[5, i, j] = 0.99 * np.tanh(out[i, after + 2])
+    return params
 
 
 @numba.njit(cache=True)
@@ -223,7 +227,7 @@ def _bilinear_rows(
 class _FastMotionHead:
     """The motion head of one scan with few dispatches: a compiled bilinear read
     (:func:`_bilinear_rows`), torch matmuls, compiled raw-to-parameter transforms
-    (:func:`_raw_to_parameters`).
+    (:func:`_head_to_parameters`).
 
     The same arithmetic as :class:`~egonemo.model.heads.MotionHead` followed by
     :meth:`SWGMM.from_raw` (tested equal), on a ``(H·W, C)`` feature table copied once.
@@ -236,12 +240,13 @@ class _FastMotionHead:
         self.n = model.grid.num_cells
         self.half, self.cell = model.grid.half_extent_m, model.grid.cell_m
         linears = [m for m in model.motion_head.mlp if isinstance(m, torch.nn.Linear)]
-        self.layers = [(m.weight.detach().T.contiguous(), m.bias.detach()) for m in linears]
+        # Transposed views, not copies: the matmul reads either layout.
+        self.layers = [(m.weight.detach().T, m.bias.detach()) for m in linears]
         self.k = model.num_components
         self.head = model.motion_head
 
-    def arrays(self, xy: np.ndarray) -> tuple[np.ndarray, ...]:
-        """The mixture parameters at ``xy (M, 2)`` as float64 ``(M, K)`` arrays."""
+    def parameters(self, xy: np.ndarray) -> np.ndarray:
+        """The mixture parameters at ``xy (M, 2)`` as one float64 ``(6, M, K)`` array."""
         feats = _bilinear_rows(
             self.table, xy.astype(np.float32), self.n, self.half, self.cell, self.zeros
         )
@@ -250,13 +255,16 @@ class _FastMotionHead:
             h = torch.addmm(bias, h, weight_t)
             if i < len(self.layers) - 1:
                 h.relu_()
-        raw = mixture_raw(h, self.k, self.head.heading, frame_rad)
-        return _raw_to_parameters(raw.numpy(), self.k)
+        frame = np.empty(0) if frame_rad is None else frame_rad.double().numpy()
+        return _head_to_parameters(h.numpy(), self.k, self.head.heading == "vector", frame)
+
+    def arrays(self, xy: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The mixture parameters at ``xy (M, 2)`` as float64 ``(M, K)`` arrays."""
+        return tuple(self.parameters(xy))
 
     def query(self, xy: np.ndarray) -> SWGMM:
-        log_w, speed, heading, std_s, std_a, rho = self.arrays(xy)
-        mix = SWGMM.from_parameters(log_w, speed, heading, std_s, std_a, rho)
-        return mix.to(dtype=torch.float32)  # as the model's own forward
+        params = torch.from_numpy(self.parameters(xy)).float()  # as the model's own forward
+        return SWGMM.from_parameters(*params)
 
 
 class LidarMoDField:

@@ -1,8 +1,9 @@
-"""A trained EgoNeMo in its inference form: BatchNorm folded into the convolutions and the pillar
-encoder as one compiled pass over the points. The same function as the eager model, at a
-fraction of the CPU time: BEV features and frequency maps within 1e-5 (tested; 3e-6 on the
-packaged models), mixture parameters within 6e-6 except the mean headings, an ``atan2`` of the
-head's 2-vectors that amplifies rounding where a vector is short (5e-5 rad).
+"""A trained EgoNeMo in its inference form: BatchNorm folded into the convolutions, the small
+convolutions that are matrix products run as such, and the pillar encoder as compiled passes over
+the points. The same function as the eager model, at a fraction of the CPU time: BEV features
+and frequency maps within 1e-5 (tested; 3e-6 on the packaged models), mixture parameters within
+6e-6 except the mean headings, an ``atan2`` of the head's 2-vectors that amplifies rounding
+where a vector is short (5e-5 rad).
 
     fast = optimize_for_inference(model)        # a new module; ``model`` is untouched
     bev = fast.encode(clouds)                    # as model.encode(clouds)
@@ -14,13 +15,21 @@ the CPU"):
   (:func:`torch.nn.utils.fusion.fuse_conv_bn_eval`; the BatchNorm becomes an ``Identity``):
   one op fewer per layer and one pass less over each feature map. It brings the paper's
   network from 1.22× to 1.15× its FLOP floor on two threads (1.16× to 1.09× on one).
-- **The pillar encoder in one pass** (:func:`pillar_canvas`, numba): the eager path builds the
-  9 decorated features with a dozen torch ops over all points (masks, ``index_add``, gathers,
-  ``cat``), then a matmul and a ``scatter_reduce`` into the canvas; here one loop counts the
-  pillars, a second decorates each point, applies the folded linear layer and keeps the
-  per-pillar max, straight into the channels-last canvas. A 34k-point scan: ~6.5 ms → ~1.2 ms on
-  one core. Written by hand because no library does PointPillars' dense scatter on a CPU
-  without compiled extensions (spconv, mmcv, torch_scatter), and numba is already used here.
+- **Matrix products as matrix products** (:func:`as_matmuls`): a 1×1 conv is one ``addmm``
+  over the cells of the channels-last map, and a transposed conv whose kernel equals its stride
+  (the backbone's upsampling) one matmul to each cell's s × s patch and a rearrangement. On a
+  50 × 50 map oneDNN's convolution costs 1.5–3× that (a 4 × 4 transposed conv: 190 → 70 µs).
+- **The pillar encoder in three compiled loops** (:func:`pillar_canvas`, numba), on the
+  linear layer split into a part that varies within a pillar and one constant over it
+  (:func:`split_pillar_weights`): each point needs 4 products per channel instead of 9, and
+  the pillar means only once the pillar is complete. One loop finds each point's pillar (no
+  point depends on another), one keeps each pillar's max of the point part (``np.fmax``: the
+  ``a if a > b else b`` form becomes a masked vector store, slow on AMD's CPUs), one adds each
+  pillar's constant part and the ReLU. The eager path builds the 9 decorated features with a
+  dozen torch ops over all points (masks, ``index_add``, gathers, ``cat``), then a matmul and a
+  ``scatter_reduce``. A 34k-point scan: ~6.5 ms eager, ~0.6 ms here on one core. Written by
+  hand because no library does PointPillars' dense scatter on a CPU without compiled
+  extensions (spconv, mmcv, torch_scatter), and numba is already used here.
 
 Tried and not kept (measured on this CPU, torch 2.13): ``torch.compile`` (inductor with
 freezing) was slower than the folded eager model and 4e-2 off in the outputs; TorchScript's
@@ -28,7 +37,10 @@ freezing) was slower than the folded eager model and 4e-2 off in the outputs; To
 fused conv + ReLU (``torch.ops.mkldnn._convolution_pointwise``) was no faster at these sizes;
 the pillar pass on two threads was slower than on one (torch's OpenMP workers spin after each
 op and compete with it); keeping freed memory in glibc's heap (``mallopt``) was within the
-noise of glibc's own adaptive threshold (a fixed 128 kB threshold is ~40 % slower).
+noise of glibc's own adaptive threshold (a fixed 128 kB threshold is ~40 % slower); oneDNN's
+own tensor layout with prepacked weights (``torch.utils.mkldnn.to_mkldnn``) was slower per conv
+than channels-last (e.g. 187 → 299 µs); one pillar loop doing the cells and the scatter
+together was 1.4× slower than two.
 
 The inference form is for evaluation mode only: it has no BatchNorm left to train and its
 pillar pass has no gradient. :class:`~egonemo.model.estimator.MoDEstimator` uses it by

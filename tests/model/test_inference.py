@@ -17,10 +17,9 @@ from egonemo.model.inference import (
     as_matmuls,
     fold_batchnorm,
     optimize_for_inference,
-    split_pillar_weights,
 )
 from egonemo.model.network import EgoNeMo
-from egonemo.model.pillars import PillarEncoder
+from egonemo.model.pillars import PillarEncoder, split_pillar_weights
 from egonemo.model.presets import EgoNeMoConfig
 
 

@@ -3,11 +3,19 @@ from __future__ import annotations
 import math
 from collections import defaultdict
 
+import numpy as np
 import pytest
 import torch
 
 from egonemo.model.bev import BEVGrid
-from egonemo.model.pillars import FlatPoints, PillarEncoder, decorate, pillar_max
+from egonemo.model.pillar_kernels import pillar_cells, pillar_sums
+from egonemo.model.pillars import (
+    FlatPoints,
+    PillarEncoder,
+    decorate,
+    feature_moments,
+    pillar_max,
+)
 
 GRID = BEVGrid()
 
@@ -208,3 +216,103 @@ def test_pillar_max_gradient_goes_to_the_max_point() -> None:
     torch.testing.assert_close(
         values.grad, torch.tensor([[0.0, 0.0], [10.0, 0.0], [50.0, 60.0], [0.0, 20.0]])
     )
+
+
+def _clouds(
+    gen: torch.Generator, sizes: tuple[int, ...] = (400, 250, 1), duplicates: bool = True
+) -> list[torch.Tensor]:
+    """Clumped points (many per pillar), spread ones (some outside the crop), duplicates."""
+    clouds = []
+    for n in sizes:
+        clump = torch.rand(n, 4, generator=gen) * torch.tensor([1.5, 1.5, 2.0, 1.0])
+        spread = (torch.rand(n, 4, generator=gen) * 2 - 1) * torch.tensor([11.0, 11.0, 4.0, 1.0])
+        cloud = torch.cat([clump, spread])
+        if duplicates:
+            cloud[: n // 10] = cloud[n // 10 : 2 * (n // 10)]
+        clouds.append(cloud)
+    return clouds
+
+
+def test_feature_moments_equal_the_decorated_features() -> None:
+    clouds = _clouds(torch.Generator().manual_seed(11))
+    flat = FlatPoints(clouds, GRID, (-3.0, 5.0))
+    feats = decorate(flat, GRID).double()  # (N, 9)
+    expected_mean = feats.mean(0)
+    expected_cov = (feats - expected_mean).T @ (feats - expected_mean) / len(feats)
+    # The same moments from the compiled sums (the compiled encoder's own inputs).
+    points = torch.cat(clouds).numpy()
+    starts = np.cumsum([0] + [len(c) for c in clouds])
+    pillar = np.empty(len(points), np.int32)
+    local = np.empty((len(points), 4), np.float32)
+    f32 = np.float32
+    pillar_cells(points, starts, 100, f32(10), f32(0.2), f32(-3), f32(5), pillar, local)
+    assert np.array_equal(np.sort(pillar[pillar >= 0]), np.sort(flat.pillar.numpy()))
+    count, total, local_sum, gram = pillar_sums(points, pillar, local, len(clouds) * 100 * 100)
+    ids = np.flatnonzero(count)
+    centre = -10 + (np.stack([ids % 100, (ids // 100) % 100], 1) + 0.5) * 0.2
+    mean = total[ids] / count[ids, None]
+    mean_f, cov_f = feature_moments(
+        count[ids], centre, mean, local_sum[ids], local_sum.sum(0), gram
+    )
+    np.testing.assert_allclose(mean_f, expected_mean.numpy(), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(cov_f, expected_cov.numpy(), rtol=1e-4, atol=1e-5)
+
+
+@pytest.mark.parametrize("training", [True, False])
+def test_compiled_path_equals_the_torch_ops(training: bool) -> None:
+    # The CPU's compiled encoder and the torch ops (the path on other devices): the same
+    # canvas, the same gradients of every parameter, the same running statistics.
+    gen = torch.Generator().manual_seed(12)
+    compiled = PillarEncoder(GRID, channels=12, bn_momentum=0.3)
+    with torch.no_grad():
+        compiled.norm.weight.normal_(generator=gen)
+        compiled.norm.bias.normal_(generator=gen)
+        compiled.norm.running_mean.normal_(generator=gen)  # type: ignore[union-attr]
+        compiled.norm.running_var.uniform_(0.5, 2.0, generator=gen)  # type: ignore[union-attr]
+    torch_ops = PillarEncoder(GRID, channels=12, bn_momentum=0.3)
+    torch_ops.load_state_dict(compiled.state_dict())
+    compiled.train(training)
+    torch_ops.train(training)
+    # No exact duplicates: where points tie, the torch ops give each the full gradient and the
+    # compiled path gives it to one (test below).
+    clouds = _clouds(gen, duplicates=False)
+    clouds[1] = clouds[1][:, :3]  # a cloud without intensities
+    weights = torch.randn(3, 12, 100, 100, generator=gen)
+    out, expected = compiled.forward_compiled(clouds), torch_ops.forward_torch(clouds)
+    assert out.is_contiguous(memory_format=torch.channels_last)
+    torch.testing.assert_close(out, expected, rtol=1e-5, atol=1e-5)
+    assert torch.equal(out.abs().sum(1) > 0, expected.abs().sum(1) > 0)
+    (out * weights).sum().backward()  # type: ignore[no-untyped-call]
+    (expected * weights).sum().backward()  # type: ignore[no-untyped-call]
+    for (name, p), q in zip(compiled.named_parameters(), torch_ops.parameters(), strict=True):
+        assert p.grad is not None and q.grad is not None
+        torch.testing.assert_close(p.grad, q.grad, rtol=1e-4, atol=1e-4, msg=name)
+    for name, buffer in compiled.named_buffers():
+        torch.testing.assert_close(buffer, dict(torch_ops.named_buffers())[name], msg=name)
+
+
+def test_points_that_need_a_gradient_take_the_torch_ops() -> None:
+    encoder = PillarEncoder(GRID, channels=4).eval()
+    cloud = _clouds(torch.Generator().manual_seed(13), (100,))[0].requires_grad_()
+    encoder([cloud]).sum().backward()  # type: ignore[no-untyped-call]
+    assert cloud.grad is not None and cloud.grad.abs().sum() > 0
+
+
+def test_compiled_gradient_of_tied_points_goes_to_one() -> None:
+    # Every point twice: the same pillars, means and (eval-mode) canvas, and the gradient of
+    # the max through one of each pair of tied points, i.e. the gradient without the copies.
+    gen = torch.Generator().manual_seed(14)
+    encoder = PillarEncoder(GRID, channels=6).eval()
+    with torch.no_grad():
+        encoder.norm.weight.normal_(generator=gen)
+    cloud = _clouds(gen, (300,), duplicates=False)[0]
+    weights = torch.randn(1, 6, 100, 100, generator=gen)
+    grads = []
+    for points in (cloud, torch.cat([cloud, cloud])):
+        encoder.zero_grad()
+        out = encoder.forward_compiled([points])
+        (out * weights).sum().backward()  # type: ignore[no-untyped-call]
+        assert encoder.linear.weight.grad is not None
+        grads.append((out.detach(), encoder.linear.weight.grad.clone()))
+    torch.testing.assert_close(grads[1][0], grads[0][0])
+    torch.testing.assert_close(grads[1][1], grads[0][1], rtol=1e-5, atol=1e-5)

@@ -19,17 +19,16 @@ the CPU"):
   over the cells of the channels-last map, and a transposed conv whose kernel equals its stride
   (the backbone's upsampling) one matmul to each cell's s × s patch and a rearrangement. On a
   50 × 50 map oneDNN's convolution costs 1.5–3× that (a 4 × 4 transposed conv: 190 → 70 µs).
-- **The pillar encoder in three compiled loops** (:func:`pillar_canvas`, numba), on the
-  linear layer split into a part that varies within a pillar and one constant over it
-  (:func:`split_pillar_weights`): each point needs 4 products per channel instead of 9, and
-  the pillar means only once the pillar is complete. One loop finds each point's pillar (no
-  point depends on another), one keeps each pillar's max of the point part (``np.fmax``: the
-  ``a if a > b else b`` form becomes a masked vector store, slow on AMD's CPUs), one adds each
-  pillar's constant part and the ReLU. The eager path builds the 9 decorated features with a
-  dozen torch ops over all points (masks, ``index_add``, gathers, ``cat``), then a matmul and a
-  ``scatter_reduce``. A 34k-point scan: ~6.5 ms eager, ~0.6 ms here on one core. Written by
-  hand because no library does PointPillars' dense scatter on a CPU without compiled
-  extensions (spconv, mmcv, torch_scatter), and numba is already used here.
+- **The pillar encoder in three compiled loops** (:func:`pillar_canvas`, the kernels of
+  :mod:`egonemo.model.pillar_kernels`), on the linear layer split into a part that varies
+  within a pillar and one constant over it (:func:`~egonemo.model.pillars.split_pillar_weights`):
+  each point needs 4 products per channel instead of 9, and the pillar means only once the
+  pillar is complete. One loop finds each point's pillar (no point depends on another), one
+  keeps each pillar's max of the point part (``np.fmax``: the ``a if a > b else b`` form becomes
+  a masked vector store, slow on AMD's CPUs), one adds each pillar's constant part and the
+  ReLU. The eager path on other devices builds the 9 decorated features with a dozen torch ops
+  over all points (masks, ``index_add``, gathers, ``cat``), then a matmul and a
+  ``scatter_reduce``: a 34k-point scan took ~6.5 ms that way, ~0.6 ms here on one core.
 
 Tried and not kept (measured on this CPU, torch 2.13): ``torch.compile`` (inductor with
 freezing) was slower than the folded eager model and 4e-2 off in the outputs; TorchScript's
@@ -53,7 +52,6 @@ import copy
 import itertools
 from collections.abc import Sequence
 
-import numba
 import numpy as np
 import torch
 from torch import Tensor, nn
@@ -61,7 +59,8 @@ from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from egonemo.model.bev import BEVGrid
 from egonemo.model.network import EgoNeMo
-from egonemo.model.pillars import PillarEncoder, check_cloud
+from egonemo.model.pillar_kernels import finish_canvas, max_into_canvas, pillar_cells
+from egonemo.model.pillars import PillarEncoder, check_cloud, split_pillar_weights
 
 _CONVS = (nn.Conv2d, nn.ConvTranspose2d)
 
@@ -230,25 +229,6 @@ class CompiledPillarEncoder(nn.Module):
         return canvas.permute(0, 3, 1, 2)
 
 
-def split_pillar_weights(weight_t: Tensor) -> tuple[Tensor, Tensor]:
-    """The linear layer on PointPillars' 9 features, ``weight_t (9, C)``, as the sum of a part
-    that varies within a pillar and one that is constant over it: ``(4, C)`` on a point's
-    (dx, dy, z, intensity), dx, dy its offset to the pillar centre, and ``(5, C)`` on the
-    pillar's (cx, cy, mx − cx, my − cy, mz), its centre and point mean.
-
-    With the features f = (x, y, z, i, x − mx, y − my, z − mz, x − cx, y − cy) and x = cx + dx:
-    w·f = (w₀ + w₄ + w₇) dx + (w₁ + w₅ + w₈) dy + (w₂ + w₆) z + w₃ i
-    + w₀ cx + w₁ cy − w₄ (mx − cx) − w₅ (my − cy) − w₆ mz.
-    The max over a pillar's points of the first part plus the second is the max of w·f, so
-    each point costs 4 products per channel instead of 9 and the mean is needed only once the
-    pillar is complete: one pass over the points.
-    """
-    w = weight_t
-    point = torch.stack([w[0] + w[4] + w[7], w[1] + w[5] + w[8], w[2] + w[6], w[3]])
-    pillar = torch.stack([w[0], w[1], -w[4], -w[5], -w[6]])
-    return point, pillar
-
-
 def pillar_canvas(
     points: np.ndarray,
     grid: BEVGrid,
@@ -272,134 +252,16 @@ def pillar_canvas(
     pillars, was slower (torch's OpenMP workers spin after each op and compete with it).
     """
     n = grid.num_cells
+    half, cell = np.float32(grid.half_extent_m), np.float32(grid.cell_m)
+    z_lo, z_hi = np.float32(z_range_m[0]), np.float32(z_range_m[1])
     pillar = np.empty(len(points), np.int32)
     local = np.empty((len(points), 4), np.float32)
-    _pillar_cells(
-        points,
-        n,
-        np.float32(grid.half_extent_m),
-        np.float32(grid.cell_m),
-        np.float32(z_range_m[0]),
-        np.float32(z_range_m[1]),
-        pillar,
-        local,
-    )
+    starts = np.array([0, len(points)])
+    pillar_cells(points, starts, n, half, cell, z_lo, z_hi, pillar, local)
     count = np.zeros(n * n, np.float32)
     total = np.zeros((n * n, 3), np.float32)
-    _pillar_max(points, pillar, local, point_weight, canvas, count, total)
-    _pillar_finish(
-        n,
-        np.float32(grid.half_extent_m),
-        np.float32(grid.cell_m),
-        pillar_weight,
-        bias,
-        canvas,
-        count,
-        total,
-    )
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _pillar_cells(
-    points: np.ndarray,
-    n: int,
-    half_m: np.float32,
-    cell_m: np.float32,
-    z_lo: np.float32,
-    z_hi: np.float32,
-    pillar: np.ndarray,
-    local: np.ndarray,
-) -> None:  # pragma: no cover (compiled; tested via pillar_canvas)
-    """Each point's flat pillar ``pillar (N,)`` (−1: dropped) and ``local (N, 4)``: its offset
-    to the pillar centre, z and intensity. No point depends on another, so that this loop has
-    no branches and the scatter after it does the least per point (together 0.25 ms less than
-    one loop doing both on a 34k-point scan)."""
-    num, dims = points.shape
-    half = np.float32(0.5)
-    for i in range(num):
-        x, y, z = points[i, 0], points[i, 1], points[i, 2]
-        intensity = points[i, 3] if dims == 4 else np.float32(0.0)
-        fx = np.floor((x + half_m) / cell_m)
-        fy = np.floor((y + half_m) / cell_m)
-        finite = np.isfinite(x) & np.isfinite(y) & np.isfinite(z) & np.isfinite(intensity)
-        inside = (z >= z_lo) & (z < z_hi) & (fx >= 0) & (fx < n) & (fy >= 0) & (fy < n)
-        keep = finite & inside
-        ix = np.int32(fx) if keep else np.int32(0)
-        iy = np.int32(fy) if keep else np.int32(0)
-        pillar[i] = iy * np.int32(n) + ix if keep else np.int32(-1)
-        local[i, 0] = x - (-half_m + (np.float32(ix) + half) * cell_m)
-        local[i, 1] = y - (-half_m + (np.float32(iy) + half) * cell_m)
-        local[i, 2] = z
-        local[i, 3] = intensity
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _pillar_max(
-    points: np.ndarray,
-    pillar: np.ndarray,
-    local: np.ndarray,
-    point_weight: np.ndarray,
-    canvas: np.ndarray,
-    count: np.ndarray,
-    total: np.ndarray,
-) -> None:  # pragma: no cover (compiled; tested via pillar_canvas)
-    """The max of each pillar's point part into ``canvas``; its points' count and sum.
-
-    ``count (n·n,)`` and ``total (n·n, 3)`` are zeros on entry; a pillar's first point writes
-    its row. ``np.fmax`` rather than ``a if a > b else b``: LLVM turns the latter's store into a
-    masked vector store, which is slow on AMD's CPUs (the loop took 2.4× as long on this Zen 3).
-    """
-    channels = canvas.shape[1]
-    for i in range(len(pillar)):
-        p = pillar[i]
-        if p < 0:
-            continue
-        dx, dy, z, intensity = local[i, 0], local[i, 1], local[i, 2], local[i, 3]
-        first = count[p] == 0
-        count[p] += np.float32(1.0)
-        total[p, 0] += points[i, 0]
-        total[p, 1] += points[i, 1]
-        total[p, 2] += z
-        # Channels innermost: the loop vectorises (8 channels per AVX2 op).
-        if first:
-            for j in range(channels):
-                a = dx * point_weight[0, j] + dy * point_weight[1, j]
-                canvas[p, j] = a + (z * point_weight[2, j] + intensity * point_weight[3, j])
-        else:
-            for j in range(channels):
-                a = dx * point_weight[0, j] + dy * point_weight[1, j]
-                v = a + (z * point_weight[2, j] + intensity * point_weight[3, j])
-                canvas[p, j] = np.fmax(canvas[p, j], v)
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _pillar_finish(
-    n: int,
-    half_m: np.float32,
-    cell_m: np.float32,
-    pillar_weight: np.ndarray,
-    bias: np.ndarray,
-    canvas: np.ndarray,
-    count: np.ndarray,
-    total: np.ndarray,
-) -> None:  # pragma: no cover (compiled; tested via pillar_canvas)
-    """Each pillar's constant part (its centre and mean) and the ReLU; empty pillars 0."""
-    channels = canvas.shape[1]
-    half = np.float32(0.5)
-    for iy in range(n):
-        cy = -half_m + (np.float32(iy) + half) * cell_m
-        for ix in range(n):
-            p = iy * n + ix
-            c = count[p]
-            if c == 0:
-                canvas[p, :] = 0.0
-                continue
-            cx = -half_m + (np.float32(ix) + half) * cell_m
-            mx, my, mz = total[p, 0] / c - cx, total[p, 1] / c - cy, total[p, 2] / c
-            for j in range(channels):
-                a = bias[j] + cx * pillar_weight[0, j] + cy * pillar_weight[1, j]
-                b = mx * pillar_weight[2, j] + (my * pillar_weight[3, j] + mz * pillar_weight[4, j])
-                canvas[p, j] = np.fmax(canvas[p, j] + (a + b), np.float32(0.0))
+    max_into_canvas(points, pillar, local, point_weight, canvas, count, total)
+    finish_canvas(n, half, cell, pillar_weight, bias, canvas, count, total)
 
 
 def optimize_for_inference(model: EgoNeMo) -> EgoNeMo:

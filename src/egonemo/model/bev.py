@@ -119,18 +119,19 @@ def bilinear_sample(bev: Tensor, xy: Tensor, grid: BEVGrid, padding: Padding = "
     x1, y1 = x0 + 1, y0 + 1
     fx, fy = frac[..., 0:1], frac[..., 1:2]  # (B, M, 1)
     # Rows of a (B·H·W, C) table: index_select copies whole feature rows (fast) and its
-    # backward, index_add, is deterministic.
+    # backward, index_add, is deterministic. One select for the four corners: its backward
+    # is one index_add into one zero table, not four (each a (B·H·W, C) fill and sum).
     table = bev.permute(0, 2, 3, 1).reshape(b * h * w, c)  # (B·H·W, C)
     base = (torch.arange(b, device=bev.device) * (h * w))[:, None]  # (B, 1)
-
-    def corner(iy: Tensor, ix: Tensor) -> Tensor:  # (B, M) -> (B, M, C)
+    iy = torch.stack([y0, y0, y1, y1])  # (4, B, M): corners 00, 01, 10, 11
+    ix = torch.stack([x0, x1, x0, x1])
+    rows = base + iy.clamp(0, n - 1) * w + ix.clamp(0, n - 1)  # (4, B, M)
+    feats = table.index_select(0, rows.reshape(-1)).view(4, b, -1, c)
+    if padding == "zeros":  # a corner beyond the grid reads 0
         inside = (ix >= 0) & (ix < n) & (iy >= 0) & (iy < n)
-        rows = (base + iy.clamp(0, n - 1) * w + ix.clamp(0, n - 1)).reshape(-1)  # (B·M,)
-        feats = table.index_select(0, rows).view(b, -1, c)
-        return feats if padding == "border" else feats * inside[..., None].to(feats.dtype)
-
-    top = corner(y0, x0) * (1 - fx) + corner(y0, x1) * fx
-    bottom = corner(y1, x0) * (1 - fx) + corner(y1, x1) * fx
+        feats = feats * inside[..., None].to(feats.dtype)
+    top = feats[0] * (1 - fx) + feats[1] * fx
+    bottom = feats[2] * (1 - fx) + feats[3] * fx
     return top * (1 - fy) + bottom * fy
 
 

@@ -189,51 +189,44 @@ def pillar_slots(pillar: np.ndarray, slot_of_pillar: np.ndarray) -> np.ndarray: 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def point_max(
     local: np.ndarray, slot: np.ndarray, weight: np.ndarray, num_slots: int
-) -> np.ndarray:  # pragma: no cover (compiled; tested through PillarEncoder)
+) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover (compiled; tested through PillarEncoder)
     """Per non-empty pillar and channel, the max over its points of ``local @ weight``
-    (``weight (4, C)``): ``(K, C)`` float32."""
+    (``weight (4, C)``), ``(K, C)`` float32, and the first point that holds it, ``(K, C)``
+    int32. The index is updated arithmetically (``arg + (i − arg)·[v > max]``), not by a
+    conditional store, which would become a masked vector store."""
     channels = weight.shape[1]
     values = np.full((num_slots, channels), -np.inf, np.float32)
+    arg = np.zeros((num_slots, channels), np.int32)
     for i in range(len(slot)):
         k = slot[i]
         if k < 0:
             continue
         dx, dy, z, intensity = local[i, 0], local[i, 1], local[i, 2], local[i, 3]
+        index = np.int32(i)
         for j in range(channels):
             a = dx * weight[0, j] + dy * weight[1, j]
             v = a + (z * weight[2, j] + intensity * weight[3, j])
-            values[k, j] = np.fmax(values[k, j], v)
-    return values
+            old = values[k, j]
+            arg[k, j] += (index - arg[k, j]) * np.int32(v > old)
+            values[k, j] = np.fmax(old, v)
+    return values, arg
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def point_max_grad(
-    local: np.ndarray, slot: np.ndarray, weight: np.ndarray, values: np.ndarray, grad: np.ndarray
+    local: np.ndarray, arg: np.ndarray, grad: np.ndarray
 ) -> np.ndarray:  # pragma: no cover (compiled; tested through PillarEncoder)
-    """The gradient of :func:`point_max` with respect to ``weight``, ``(4, C)`` float64, for the
-    output gradient ``grad (K, C)``: each pillar's gradient goes to the first of its points
-    whose value equals the max (recomputed with the same float32 operations, so bit-identical).
-
-    One point per pillar and channel, also where points tie (duplicates): the gradient of the
-    max through one of its arguments. (:class:`~egonemo.model.pillars.PillarMax`, on other
-    devices, gives each tied point the full gradient.)
-    """
-    channels = weight.shape[1]
+    """The gradient of :func:`point_max` with respect to its weight, ``(4, C)`` float64, for
+    the output gradient ``grad (K, C)``: each pillar's gradient goes to the first of its points
+    that holds the max (``arg``), also where points tie (duplicates): the gradient of the max
+    through one of its arguments. (:class:`~egonemo.model.pillars.PillarMax`, on other
+    devices, gives each tied point the full gradient.)"""
+    num_slots, channels = grad.shape
     out = np.zeros((4, channels))
-    taken = np.zeros(values.shape, np.bool_)
-    for i in range(len(slot)):
-        k = slot[i]
-        if k < 0:
-            continue
-        dx, dy, z, intensity = local[i, 0], local[i, 1], local[i, 2], local[i, 3]
+    for k in range(num_slots):
         for j in range(channels):
-            a = dx * weight[0, j] + dy * weight[1, j]
-            v = a + (z * weight[2, j] + intensity * weight[3, j])
-            hit = (v == values[k, j]) & ~taken[k, j]
-            taken[k, j] = taken[k, j] | hit  # always stored: no masked store
-            g = np.float64(grad[k, j]) if hit else 0.0
-            out[0, j] += g * dx
-            out[1, j] += g * dy
-            out[2, j] += g * z
-            out[3, j] += g * intensity
+            g = np.float64(grad[k, j])
+            i = arg[k, j]
+            for a in range(4):
+                out[a, j] += g * local[i, a]
     return out

@@ -353,15 +353,15 @@ class PointMax(torch.autograd.Function):
         """``local (N, 4)`` float32, ``slot (N,)`` int32 each point's pillar row (−1: none)
         → ``(K, C)``."""
         w = weight.detach().contiguous().numpy()
-        values = point_max(local, slot, w, num_slots)
-        ctx.arrays = local, slot, w, values
+        values, arg = point_max(local, slot, w, num_slots)
+        ctx.arrays = local, arg
         return torch.from_numpy(values)
 
     @staticmethod
     def backward(ctx: Any, grad: Tensor) -> tuple[Tensor, None, None, None]:
-        local, slot, w, values = ctx.arrays
+        local, arg = ctx.arrays
         g = grad.detach().to(torch.float32).contiguous().numpy()
-        return torch.from_numpy(point_max_grad(local, slot, w, values, g)).float(), None, None, None
+        return torch.from_numpy(point_max_grad(local, arg, g)).float(), None, None, None
 
 
 class PillarMax(torch.autograd.Function):

@@ -365,9 +365,10 @@ class MoDEstimator:
         device: torch.device,
         optimize: bool = True,
     ) -> None:
-        """``optimize``: estimate with the inference form of the model (BatchNorm folded, the
-        pillars in one compiled pass: :func:`~egonemo.model.inference.optimize_for_inference`,
-        the same outputs within 1e-5); False runs the eager modules as trained."""
+        """``optimize``: estimate with the inference form of the model (BatchNorm folded, small
+        convolutions as matmuls, the pillars as compiled loops:
+        :func:`~egonemo.model.inference.optimize_for_inference`, the same outputs within 1e-5);
+        False runs the modules as trained."""
         self.model = model.to(device).eval()
         """The network as trained (eval mode): its weights, config and state dict."""
         self.config = config

@@ -187,8 +187,9 @@ class PatchConvTranspose(nn.Module):
 
 
 class CompiledPillarEncoder(nn.Module):
-    """:class:`~egonemo.model.pillars.PillarEncoder` in evaluation mode as one compiled pass
-    (:func:`pillar_canvas`) on the CPU; on other devices, the eager encoder's own forward."""
+    """:class:`~egonemo.model.pillars.PillarEncoder` in evaluation mode with its BatchNorm
+    folded, as compiled loops (:func:`pillar_canvas`) on the CPU; on other devices, or with
+    gradients, the encoder's own forward."""
 
     def __init__(self, encoder: PillarEncoder) -> None:
         super().__init__()

@@ -16,6 +16,7 @@ from egonemo.yardsticks import (
     SpeedFloor,
     aligned_flow,
     fit_cell_map,
+    fit_mixtures,
     gap_closed,
     heading_spread_deg,
 )
@@ -129,3 +130,25 @@ def test_aligned_flow_by_cell_count_and_resultant() -> None:
     assert aligned_flow(pair, np.array([0.0, 0.9] * 3)).all()
     assert not aligned_flow(pair, np.array([0.0, 1.4] * 3)).any()
     assert aligned_flow(np.zeros((0, 2)), np.zeros(0)).shape == (0,)
+
+
+def test_mixture_fits_grouped_by_size_equal_one_padded_fit() -> None:
+    # Sets of 20–150 samples, stored samples first: fitted in groups of similar size. The same
+    # sets with an empty first row are not in that form and are fitted in one group padded to
+    # the largest set; each set's fit is independent of the others, so the two agree.
+    rng = np.random.default_rng(5)
+    sizes = np.array([20, 31, 33, 64, 90, 150, 25])
+    width = int(sizes.max())
+    mask = np.arange(width)[:, None] < sizes[None, :]
+    speed = np.where(mask, rng.gamma(4.0, 0.3, mask.shape), 0.0)
+    heading = np.where(mask, rng.vonmises(1.0, 3.0, mask.shape) % (2 * math.pi), 0.0)
+    grouped = fit_mixtures(speed, heading, mask, steps=40)
+
+    def shifted(x: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.zeros_like(x[:1]), x])
+
+    single = fit_mixtures(shifted(speed), shifted(heading), shifted(mask), steps=40)
+    for name in ("log_weights", "mean_speed", "mean_heading", "std_speed", "std_heading", "rho"):
+        torch.testing.assert_close(getattr(grouped, name), getattr(single, name), rtol=0, atol=1e-9)
+    # and the fit is a fit: the largest set's mean speed is near its samples' mean
+    assert abs(float((grouped.weights[5] * grouped.mean_speed[5]).sum()) - speed[:, 5].mean()) < 0.1

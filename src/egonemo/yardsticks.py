@@ -183,6 +183,12 @@ def fit_mixtures(
 
     ``mask (S, C)`` marks the real samples of each set; no component gets a speed (m/s) or
     heading (rad) std below ``min_std``. Returns an SWGMM of batch ``(C,)``.
+
+    Each set's fit is independent of the others' (Adam is elementwise, the loss a sum over
+    sets), so the sets are fitted in groups of similar size (:func:`_size_groups`), each
+    padded to its own largest set: a site map's cells hold 20–150 samples, and padding every
+    set to 150 tripled the work. The initial values are drawn for all sets at once first, so
+    the result does not depend on the grouping.
     """
     log_var_min = 2.0 * math.log(min_std)
     s = torch.as_tensor(speed_mps, dtype=torch.float64)
@@ -196,7 +202,43 @@ def fit_mixtures(
     raw = raw.reshape(-1, num_components, 6)
     raw[..., 1] = torch.log(torch.expm1(mean.clamp_min(0.05)))[:, None]
     raw = raw + 0.05 * torch.randn(raw.shape, generator=gen, dtype=torch.float64)
-    raw.requires_grad_()
+    fitted = torch.empty_like(raw)
+    present = np.asarray(mask, dtype=bool)
+    sizes = present.sum(0)
+    prefix = np.array_equal(present, np.arange(len(present))[:, None] < sizes[None, :])
+    groups = _size_groups(sizes) if prefix else [(np.arange(len(sizes)), len(present))]
+    for columns, width in groups:
+        cols = torch.as_tensor(columns)
+        rows = slice(0, max(width, 1))
+        fitted[cols] = _adam_fit(
+            s[rows][:, cols], a[rows][:, cols], w[rows][:, cols], count[cols], raw[cols],
+            steps, learning_rate, log_var_min,
+        )  # fmt: skip
+    return SWGMM.from_raw(fitted, log_var_min=log_var_min)
+
+
+def _size_groups(sizes: np.ndarray) -> list[tuple[np.ndarray, int]]:
+    """The sets (column indices) grouped by sample count, each with its padded width: counts up
+    to 32, 64, 96, … each in a group of their own, so that a group pads to at most 32 samples
+    above its smallest set. For sets stored with their samples first (``fit_mixtures`` checks;
+    other masks are fitted in one group)."""
+    width = np.maximum(32 * np.ceil(np.maximum(sizes, 1) / 32), 32).astype(np.int64)
+    width = np.minimum(width, max(int(sizes.max(initial=0)), 1))
+    return [(np.flatnonzero(width == u), int(u)) for u in np.unique(width)]
+
+
+def _adam_fit(
+    s: torch.Tensor,
+    a: torch.Tensor,
+    w: torch.Tensor,
+    count: torch.Tensor,
+    raw_init: torch.Tensor,
+    steps: int,
+    learning_rate: float,
+    log_var_min: float,
+) -> torch.Tensor:
+    """``steps`` Adam steps on the raw mixtures ``(C, K, 6)`` of the sample sets ``(S, C)``."""
+    raw = raw_init.clone().requires_grad_()
     optim = torch.optim.Adam([raw], lr=learning_rate)
     for _ in range(steps):
         optim.zero_grad()
@@ -204,7 +246,7 @@ def fit_mixtures(
         loss = -((log_p * w).sum(0) / count).sum()
         loss.backward()  # type: ignore[no-untyped-call]
         optim.step()
-    return SWGMM.from_raw(raw.detach(), log_var_min=log_var_min)
+    return raw.detach()
 
 
 def fit_cell_map(

@@ -209,9 +209,8 @@ def fit_mixtures(
     groups = _size_groups(sizes) if prefix else [(np.arange(len(sizes)), len(present))]
     for columns, width in groups:
         cols = torch.as_tensor(columns)
-        rows = slice(0, max(width, 1))
         fitted[cols] = _adam_fit(
-            s[rows][:, cols], a[rows][:, cols], w[rows][:, cols], count[cols], raw[cols],
+            s[:width, cols], a[:width, cols], w[:width, cols], count[cols], raw[cols],
             steps, learning_rate, log_var_min,
         )  # fmt: skip
     return SWGMM.from_raw(fitted, log_var_min=log_var_min)
@@ -222,7 +221,7 @@ def _size_groups(sizes: np.ndarray) -> list[tuple[np.ndarray, int]]:
     to 32, 64, 96, … each in a group of their own, so that a group pads to at most 32 samples
     above its smallest set. For sets stored with their samples first (``fit_mixtures`` checks;
     other masks are fitted in one group)."""
-    width = np.maximum(32 * np.ceil(np.maximum(sizes, 1) / 32), 32).astype(np.int64)
+    width = 32 * np.ceil(np.maximum(sizes, 1) / 32).astype(np.int64)
     width = np.minimum(width, max(int(sizes.max(initial=0)), 1))
     return [(np.flatnonzero(width == u), int(u)) for u in np.unique(width)]
 

@@ -167,22 +167,42 @@ def _layer_sequence(encoder: PillarEncoder, clouds: list[torch.Tensor]) -> torch
     return canvas.view(len(clouds), 100, 100, c).permute(0, 3, 1, 2)
 
 
+def _twin_encoders(
+    gen: torch.Generator, channels: int, training: bool
+) -> tuple[PillarEncoder, PillarEncoder]:
+    """Two encoders with the same non-trivial BatchNorm (negative scales too), in ``training``."""
+    first = PillarEncoder(GRID, channels=channels, bn_momentum=0.3)
+    with torch.no_grad():
+        first.norm.weight.normal_(generator=gen)
+        first.norm.bias.normal_(generator=gen)
+        first.norm.running_mean.normal_(generator=gen)  # type: ignore[union-attr]
+        first.norm.running_var.uniform_(0.5, 2.0, generator=gen)  # type: ignore[union-attr]
+    second = PillarEncoder(GRID, channels=channels, bn_momentum=0.3)
+    second.load_state_dict(first.state_dict())
+    return first.train(training), second.train(training)
+
+
+def _assert_same_gradients_and_buffers(
+    a: PillarEncoder, b: PillarEncoder, out_a: torch.Tensor, out_b: torch.Tensor, w: torch.Tensor
+) -> None:
+    """Backpropagate ``(out · w).sum()`` through both; every parameter's gradient and every
+    buffer (the running statistics) agree."""
+    (out_a * w).sum().backward()  # type: ignore[no-untyped-call]
+    (out_b * w).sum().backward()  # type: ignore[no-untyped-call]
+    for (name, p), q in zip(a.named_parameters(), b.parameters(), strict=True):
+        assert p.grad is not None and q.grad is not None
+        torch.testing.assert_close(p.grad, q.grad, rtol=1e-4, atol=1e-4, msg=name)
+    for name, buffer in a.named_buffers():
+        torch.testing.assert_close(buffer, dict(b.named_buffers())[name], msg=name)
+
+
 @pytest.mark.parametrize("training", [True, False])
 def test_folded_batchnorm_equals_the_layer_sequence(training: bool) -> None:
     # The folded BatchNorm and the max's own backward give the layers' values, the same
     # gradients of every parameter and the same running statistics (train) as torch's
     # BatchNorm1d + ReLU + scatter_reduce("amax").
     gen = torch.Generator().manual_seed(8)
-    ours = PillarEncoder(GRID, channels=5, bn_momentum=0.3)
-    with torch.no_grad():
-        ours.norm.weight.normal_(generator=gen)  # negative scales too
-        ours.norm.bias.normal_(generator=gen)
-        ours.norm.running_mean.normal_(generator=gen)  # type: ignore[union-attr]
-        ours.norm.running_var.uniform_(0.5, 2.0, generator=gen)  # type: ignore[union-attr]
-    reference = PillarEncoder(GRID, channels=5, bn_momentum=0.3)
-    reference.load_state_dict(ours.state_dict())
-    ours.train(training)
-    reference.train(training)
+    ours, reference = _twin_encoders(gen, 5, training)
     clouds = [
         torch.cat(
             [
@@ -195,13 +215,7 @@ def test_folded_batchnorm_equals_the_layer_sequence(training: bool) -> None:
     weights = torch.randn(3, 5, 100, 100, generator=gen)
     out, expected = ours(clouds), _layer_sequence(reference, clouds)
     torch.testing.assert_close(out, expected, rtol=1e-5, atol=1e-5)
-    (out * weights).sum().backward()  # type: ignore[no-untyped-call]
-    (expected * weights).sum().backward()  # type: ignore[no-untyped-call]
-    for (name, p), q in zip(ours.named_parameters(), reference.parameters(), strict=True):
-        assert p.grad is not None and q.grad is not None
-        torch.testing.assert_close(p.grad, q.grad, rtol=1e-4, atol=1e-4, msg=name)
-    for name, buffer in ours.named_buffers():
-        torch.testing.assert_close(buffer, dict(reference.named_buffers())[name], msg=name)
+    _assert_same_gradients_and_buffers(ours, reference, out, expected, weights)
     assert out.is_contiguous(memory_format=torch.channels_last)
 
 
@@ -263,16 +277,7 @@ def test_compiled_path_equals_the_torch_ops(training: bool) -> None:
     # The CPU's compiled encoder and the torch ops (the path on other devices): the same
     # canvas, the same gradients of every parameter, the same running statistics.
     gen = torch.Generator().manual_seed(12)
-    compiled = PillarEncoder(GRID, channels=12, bn_momentum=0.3)
-    with torch.no_grad():
-        compiled.norm.weight.normal_(generator=gen)
-        compiled.norm.bias.normal_(generator=gen)
-        compiled.norm.running_mean.normal_(generator=gen)  # type: ignore[union-attr]
-        compiled.norm.running_var.uniform_(0.5, 2.0, generator=gen)  # type: ignore[union-attr]
-    torch_ops = PillarEncoder(GRID, channels=12, bn_momentum=0.3)
-    torch_ops.load_state_dict(compiled.state_dict())
-    compiled.train(training)
-    torch_ops.train(training)
+    compiled, torch_ops = _twin_encoders(gen, 12, training)
     # No exact duplicates: where points tie, the torch ops give each the full gradient and the
     # compiled path gives it to one (test below).
     clouds = _clouds(gen, duplicates=False)
@@ -282,13 +287,7 @@ def test_compiled_path_equals_the_torch_ops(training: bool) -> None:
     assert out.is_contiguous(memory_format=torch.channels_last)
     torch.testing.assert_close(out, expected, rtol=1e-5, atol=1e-5)
     assert torch.equal(out.abs().sum(1) > 0, expected.abs().sum(1) > 0)
-    (out * weights).sum().backward()  # type: ignore[no-untyped-call]
-    (expected * weights).sum().backward()  # type: ignore[no-untyped-call]
-    for (name, p), q in zip(compiled.named_parameters(), torch_ops.parameters(), strict=True):
-        assert p.grad is not None and q.grad is not None
-        torch.testing.assert_close(p.grad, q.grad, rtol=1e-4, atol=1e-4, msg=name)
-    for name, buffer in compiled.named_buffers():
-        torch.testing.assert_close(buffer, dict(torch_ops.named_buffers())[name], msg=name)
+    _assert_same_gradients_and_buffers(compiled, torch_ops, out, expected, weights)
 
 
 def test_points_that_need_a_gradient_take_the_torch_ops() -> None:

@@ -177,16 +177,6 @@ def pillar_sums(
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def pillar_slots(pillar: np.ndarray, slot_of_pillar: np.ndarray) -> np.ndarray:  # pragma: no cover
-    """Each point's row among the non-empty pillars (−1: dropped)."""
-    slot = np.empty(len(pillar), np.int32)
-    for i in range(len(pillar)):
-        p = pillar[i]
-        slot[i] = slot_of_pillar[p] if p >= 0 else np.int32(-1)
-    return slot
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
 def point_max(
     local: np.ndarray, slot: np.ndarray, weight: np.ndarray, num_slots: int
 ) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover (compiled; tested through PillarEncoder)

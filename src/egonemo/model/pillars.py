@@ -52,7 +52,6 @@ from torch import Tensor, nn
 from egonemo.model.bev import BEVGrid
 from egonemo.model.pillar_kernels import (
     pillar_cells,
-    pillar_slots,
     pillar_sums,
     point_max,
     point_max_grad,
@@ -202,13 +201,13 @@ class PillarEncoder(nn.Module):
         num_pillars = len(clouds) * n * n
         count, total, local_sum, gram = pillar_sums(points, pillar, local, num_pillars)
         ids = np.flatnonzero(count)  # the K non-empty pillars
-        slot_of_pillar = np.full(num_pillars, -1, np.int32)
+        # Each point's row among them; a dropped point's pillar, −1, reads the last entry, −1.
+        slot_of_pillar = np.full(num_pillars + 1, -1, np.int32)
         slot_of_pillar[ids] = np.arange(len(ids), dtype=np.int32)
-        slot = pillar_slots(pillar, slot_of_pillar)
+        slot = slot_of_pillar[pillar]
         # Each non-empty pillar's centre and mean: the inputs of the pillar part.
-        cell_ix, cell_iy = ids % n, (ids // n) % n
-        centre = np.stack([cell_ix, cell_iy], 1).astype(np.float32)
-        centre = -half + (centre + np.float32(0.5)) * cell  # (K, 2), as decorate's centres
+        centres = grid.cell_centres().numpy()
+        centre = np.stack([centres[ids % n], centres[(ids // n) % n]], 1)  # (K, 2)
         mean = total[ids] / count[ids, None]  # (K, 3) float32, as decorate's means
         pillar_in = np.concatenate([centre, mean[:, :2] - centre, mean[:, 2:]], axis=1)
 

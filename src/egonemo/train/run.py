@@ -298,7 +298,9 @@ class LastCheckpoint(Callback):
         self._saved_step = -1
 
     def _save(self, trainer: pl.Trainer) -> None:
-        trainer.save_checkpoint(self.path)
+        # The full state (optimiser, loops) that --resume needs; said explicitly, or Lightning
+        # logs a line about its default at every save.
+        trainer.save_checkpoint(self.path, weights_only=False)
         self._saved_step = trainer.global_step
 
     def on_train_batch_end(

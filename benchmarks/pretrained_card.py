@@ -78,7 +78,7 @@ def row(name: str, rows: list[SplitScore], method: str) -> str:
     )
 
 
-def latency(checkpoint: str, cache: Path, repeats: int = 40) -> list[str]:
+def latency(checkpoint: str, cache: Path, rotations: int = 1, repeats: int = 40) -> list[str]:
     """Median wall time of one scan's estimate + 100 queries, per thread count."""
     import statistics
 
@@ -89,7 +89,9 @@ def latency(checkpoint: str, cache: Path, repeats: int = 40) -> list[str]:
     from egonemo.model.estimator import MoDEstimator
     from egonemo.pretrained import resolve_checkpoint
 
-    est = MoDEstimator.from_checkpoint(resolve_checkpoint(checkpoint), device="cpu")
+    est = MoDEstimator.from_checkpoint(
+        resolve_checkpoint(checkpoint), device="cpu", rotations=rotations
+    )
     points = np.asarray(split_records(cache, SPLIT)[0].points)
     xy = np.random.default_rng(0).uniform(-10, 10, (100, 2))
     lines = []
@@ -115,6 +117,9 @@ def main() -> None:
     parser.add_argument("--setups", nargs="*", help="only these set-ups (indices into SETUPS)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--scan-every", type=int, default=1)
+    parser.add_argument(
+        "--rotations", type=int, default=1, help="test-time turns per scan (1: single reading)"
+    )
     parser.add_argument("--out", type=Path, help="also write the table here (markdown)")
     parser.add_argument("--latency", action="store_true", help="also time estimate + 100 queries")
     args = parser.parse_args()
@@ -122,7 +127,8 @@ def main() -> None:
     chosen = [names[int(i)] for i in args.setups] if args.setups else names
     lines = [
         f"Held-out families (cafe, doorway) of an unseen-seed world (seed {SEED}); "
-        f"checkpoint `{args.checkpoint}`; moving = speed ≥ 0.3 m/s; below floor = floor − "
+        f"checkpoint `{args.checkpoint}`, {args.rotations} test-time rotation(s); "
+        "moving = speed ≥ 0.3 m/s; below floor = floor − "
         "moving NLL (the learning issue's bar: ≥ 0.5 nat, gap ≥ 50 %).",
         "",
         "| sensor set-up | NLL | 20° NLL | moving NLL | floor | ceiling | below floor | gap "
@@ -142,12 +148,13 @@ def main() -> None:
             splits=(SPLIT,),
             reference=False,
             scan_every=args.scan_every,
+            rotations=args.rotations,
         )
         rows = evaluate(cfg, progress=False)
         lines.append(row(name, rows, "model"))
         print(lines[-1], f"({time.perf_counter() - start:.0f} s)", flush=True)
     if args.latency:
-        lines += ["", *latency(args.checkpoint, args.worlds / "cache-0")]
+        lines += ["", *latency(args.checkpoint, args.worlds / "cache-0", args.rotations)]
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:

@@ -31,6 +31,7 @@ from egonemo.data.splits import UNKNOWN_PARTS
 from egonemo.errors import EgonemoError
 from egonemo.field import MoDField
 from egonemo.geometry import wrap_angle
+from egonemo.model.ensemble import rotation_angles
 from egonemo.model.evaluation import PaperNLL, paper_nll
 from egonemo.yardsticks import (
     MOVING_MIN_SPEED_MPS,
@@ -426,6 +427,9 @@ class EvaluateConfig:
     """Floor of log p per sample (NeMo-map uses log 1e-12 = -27.63); null: none (the default)."""
     device: str = "auto"
     """Device of the model: ``auto``, ``cpu``, ``cuda``..."""
+    rotations: int = 1
+    """Test-time turns of each scan whose maps are averaged (1: the paper's single reading;
+    docs/model.md, "Test-time rotations"); a method named by its run gets ``+rotN``."""
     out: str | None = None
     """CSV file for the table (one row per method and split)."""
     seed: int = 0
@@ -439,6 +443,7 @@ class EvaluateConfig:
     def __post_init__(self) -> None:
         if self.scan_every < 1:
             raise ValueError(f"scan_every must be >= 1, got {self.scan_every}")
+        rotation_angles(self.rotations)  # an integer >= 1, or ValueError
 
 
 def method_name(checkpoint: Path) -> str:
@@ -462,7 +467,8 @@ def evaluate(cfg: EvaluateConfig, progress: bool = True) -> list[SplitScore]:
 
     cache = ensure_cache(cfg.data, cfg.cache, progress=progress)
     std = math.radians(cfg.heading_std_deg)
-    names = list(cfg.names) or [method_name(Path(c)) for c in cfg.checkpoints]
+    suffix = f"+rot{cfg.rotations}" if cfg.rotations > 1 else ""
+    names = list(cfg.names) or [method_name(Path(c)) + suffix for c in cfg.checkpoints]
     if len(names) != len(cfg.checkpoints):
         raise EgonemoError("names: give one name per checkpoint")
 
@@ -508,7 +514,9 @@ def evaluate(cfg: EvaluateConfig, progress: bool = True) -> list[SplitScore]:
         reference = ConstantField(fit_swgmm(speed, heading, seed=cfg.seed))
         score(REFERENCE, lambda r: reference)
     for name, ckpt in zip(names, cfg.checkpoints, strict=True):
-        estimator = MoDEstimator.from_checkpoint(resolve_checkpoint(ckpt), device=cfg.device)
+        estimator = MoDEstimator.from_checkpoint(
+            resolve_checkpoint(ckpt), device=cfg.device, rotations=cfg.rotations
+        )
 
         def field_of(rec: ScanRecord, est: MoDEstimator = estimator) -> MoDField:
             return est.estimate(np.asarray(rec.points))

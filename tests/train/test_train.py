@@ -196,6 +196,23 @@ def test_evaluate_scores_model_and_reference(dataset: Path, tmp_path: Path) -> N
         progress=False,
     )
     assert [r.num_scans for r in every] == [2, 2]  # scans 0 and 2 of 4
+    turned = evaluate(
+        EvaluateConfig(
+            checkpoints=(str(result.best_checkpoint),),
+            data=str(out / "cache"),
+            splits=("test_unknown",),
+            reference=False,
+            ceiling=False,
+            floor=False,
+            scan_every=2,
+            rotations=2,
+        ),
+        progress=False,
+    )
+    assert [r.method for r in turned] == ["run+rot2"]  # its name says how it read the scans
+    assert math.isfinite(turned[0].nll_moving) and turned[0].nll_moving != every[1].nll_moving
+    with pytest.raises(ValueError, match="rotations must be an integer >= 1"):
+        EvaluateConfig(rotations=0)
 
 
 def _record(

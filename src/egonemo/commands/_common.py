@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from typing import Any, TypeVar
 
 from egonemo.config import config_to_yaml, load_config
+from egonemo.errors import EgonemoError
 
 T = TypeVar("T")
 
@@ -77,15 +78,32 @@ def add_checkpoint_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint", metavar="C", help=CHECKPOINT_HELP)
 
 
-def load_estimator(checkpoint: str | None, device: str) -> Any:
+ROTATIONS_HELP = (
+    "read each scan under N turns about the sensor and average the maps (a test-time ensemble, "
+    "N times the encoder's cost; docs/model.md, 'Test-time rotations'; default 1, the paper's "
+    "single reading)"
+)
+
+
+def add_rotations_argument(parser: argparse.ArgumentParser, default: int | None = 1) -> None:
+    """``--rotations N``: the estimator's test-time turns of each scan."""
+    parser.add_argument("--rotations", type=int, metavar="N", default=default, help=ROTATIONS_HELP)
+
+
+def load_estimator(checkpoint: str | None, device: str, rotations: int = 1) -> Any:
     """The :class:`MoDEstimator` of a ``--checkpoint`` argument (saying so when it is the
-    packaged default)."""
+    packaged default), reading each scan under ``rotations`` turns."""
     from egonemo.model.estimator import MoDEstimator
     from egonemo.pretrained import checkpoint_label, resolve_checkpoint
 
     if checkpoint is None:
         print(f"using {checkpoint_label(None)}")
-    return MoDEstimator.from_checkpoint(resolve_checkpoint(checkpoint), device=device)
+    try:
+        return MoDEstimator.from_checkpoint(
+            resolve_checkpoint(checkpoint), device=device, rotations=rotations
+        )
+    except ValueError as err:
+        raise EgonemoError(str(err)) from err
 
 
 def add_scan_arguments(source: Any, parser: argparse.ArgumentParser) -> None:

@@ -19,6 +19,7 @@ import numpy as np
 from egonemo.commands._common import (
     add_checkpoint_argument,
     add_config_arguments,
+    add_rotations_argument,
     add_scan_arguments,
     load_estimator,
     resolve_config,
@@ -41,6 +42,15 @@ class EstimateConfig:
     """Spacing of the exported positions (they are the centres of step_m cells), metres."""
     format: str = "csv"
     """``csv`` (CLiFF-map rows) or ``npz`` (arrays)."""
+    rotations: int = 1
+    """Test-time turns of the scan whose maps are averaged (1: the paper's single reading;
+    docs/model.md, "Test-time rotations"). The exported mixtures then have rotations × K
+    components."""
+
+    def __post_init__(self) -> None:
+        from egonemo.model.ensemble import rotation_angles
+
+        rotation_angles(self.rotations)  # an integer >= 1, or ValueError
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -54,6 +64,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser.add_argument("--out", required=True, metavar="FILE", help="output file")
     parser.add_argument("--format", choices=("csv", "npz"), help="output format (default csv)")
     parser.add_argument("--device", help="auto, cpu, cuda, …")
+    add_rotations_argument(parser, default=None)
     add_config_arguments(parser)
     parser.set_defaults(run=run)
 
@@ -91,12 +102,12 @@ def export_grid(region_m: float, step_m: float) -> np.ndarray:
 def run(args: argparse.Namespace) -> int:
     from egonemo.config import atomic_write_bytes, config_to_yaml
 
-    cfg = resolve_config(EstimateConfig, args, flags=("device", "format"))
+    cfg = resolve_config(EstimateConfig, args, flags=("device", "format", "rotations"))
     if cfg.format not in ("csv", "npz"):
         raise EgonemoError(f"format must be csv or npz, got {cfg.format!r}")
     points, source = scan_from_args(args)
     check_points_in_crop(points, source)
-    estimator = load_estimator(args.checkpoint, cfg.device)
+    estimator = load_estimator(args.checkpoint, cfg.device, cfg.rotations)
     field = estimator.estimate(points)
     xy = export_grid(cfg.region_m, cfg.step_m)
     mix = field.query(xy)

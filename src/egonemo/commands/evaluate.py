@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from egonemo.commands._common import add_config_arguments, resolve_config
+from egonemo.commands._common import add_config_arguments, add_rotations_argument, resolve_config
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -21,6 +21,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser.add_argument("--data", metavar="DIR")
     parser.add_argument("--split", dest="splits", nargs="+", metavar="SPLIT")
     parser.add_argument("--out", metavar="CSV")
+    add_rotations_argument(parser, default=None)
     add_config_arguments(parser)
     parser.set_defaults(run=run)
 
@@ -31,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = resolve_config(
         EvaluateConfig,
         args,
-        flags=("checkpoints", "data", "splits", "out"),
+        flags=("checkpoints", "data", "splits", "out", "rotations"),
     )
     if not cfg.checkpoints:
         from dataclasses import replace

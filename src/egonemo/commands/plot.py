@@ -9,6 +9,7 @@ from typing import Any
 
 from egonemo.commands._common import (
     add_checkpoint_argument,
+    add_rotations_argument,
     add_scan_arguments,
     load_estimator,
     scan_from_args,
@@ -92,6 +93,7 @@ def _register_scan_plot(name: str, help_text: str) -> Callable[..., None]:
         parser.add_argument("--frame", type=int, help="frame with a point cloud")
         parser.add_argument("--cell-m", type=float, default=1.0, help="arrow/cell spacing, m")
         parser.add_argument("--device", default="auto", help="auto, cpu, cuda")
+        add_rotations_argument(parser)
         parser.add_argument("--out", default=f"{name}.png", help="image file to write")
         parser.set_defaults(run=_run_scan_plot, plot=name)
 
@@ -124,7 +126,7 @@ def _run_scan_plot(args: argparse.Namespace) -> int:
         title = Path(args.scan).name
     field = None
     if args.plot in _NEEDS_MAP:
-        field = load_estimator(args.checkpoint, args.device).estimate(points)
+        field = load_estimator(args.checkpoint, args.device, args.rotations).estimate(points)
     fig, ax = plt.subplots(figsize=(8, 7.5))
     if args.plot == "motion-map":
         assert field is not None

@@ -20,10 +20,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from egonemo.commands._common import add_config_arguments, load_estimator, resolve_config
+from egonemo.commands._common import (
+    add_config_arguments,
+    add_rotations_argument,
+    load_estimator,
+    resolve_config,
+)
 from egonemo.config import ConfigError
 from egonemo.errors import DataError, EgonemoError
 from egonemo.model.bev import Padding
+from egonemo.model.ensemble import rotation_angles
 from egonemo.predict.evaluate import METHODS, MethodConfig
 from egonemo.predict.tracks import WindowConfig
 
@@ -47,6 +53,9 @@ class PredictConfig:
     """What an EgoNeMo map answers outside its 20 m crop (read with
     ``method.hmp.outside_crop=query``): ``border``, the crop's border features, or ``zeros``,
     zero features as the paper's model reads beyond its crop."""
+    rotations: int = 1
+    """Test-time turns of each scan whose EgoNeMo maps are averaged (1: the paper's single
+    reading; docs/model.md, "Test-time rotations")."""
     windows: WindowConfig = field(default_factory=WindowConfig)
     """How tracks become evaluation windows."""
     method: MethodConfig = field(default_factory=MethodConfig)
@@ -55,6 +64,7 @@ class PredictConfig:
     def __post_init__(self) -> None:
         if self.padding not in ("border", "zeros"):
             raise ConfigError(f"padding={self.padding!r}: expected border or zeros")
+        rotation_angles(self.rotations)  # an integer >= 1, or ValueError
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -86,6 +96,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--k", dest="method_k", type=int, metavar="K", help="outputs per pedestrian"
     )
     parser.add_argument("--out", type=Path, metavar="CSV", help="write the table as CSV here")
+    add_rotations_argument(parser, default=None)
     add_config_arguments(parser)
     parser.set_defaults(run=run)
 
@@ -101,7 +112,9 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.checkpoint is not None and args.data is None:
         raise EgonemoError("--checkpoint needs --data D: the scans and tracks to predict on")
-    cfg = resolve_config(PredictConfig, args, flags=("methods", "horizons", "method.k"))
+    cfg = resolve_config(
+        PredictConfig, args, flags=("methods", "horizons", "method.k", "rotations")
+    )
     for name in cfg.methods:
         if name not in METHODS:
             raise EgonemoError(f"methods: unknown {name!r}; expected some of {METHODS}")
@@ -155,7 +168,7 @@ def run_on_dataset(args: argparse.Namespace, cfg: PredictConfig) -> int:
     field_of_scan = None
     fixed = None
     if args.checkpoint is not None or (needs_map and args.cliff_map is None):
-        estimator = load_estimator(args.checkpoint, "auto")
+        estimator = load_estimator(args.checkpoint, "auto", cfg.rotations)
         field_of_scan = functools.partial(estimator.estimate, padding=cfg.padding)
     elif args.cliff_map is not None:
         fixed = load_cliff_field(args.cliff_map, cfg.cliff_radius_m)

@@ -37,6 +37,7 @@ from egonemo.errors import CheckpointError, EgonemoError
 from egonemo.field import mixture_log_prob
 from egonemo.mixture import SWGMM, check_query_shapes
 from egonemo.model.bev import BEVGrid, Padding, bilinear_sample
+from egonemo.model.ensemble import RotationEnsembleField, rotate_cloud, rotation_angles
 from egonemo.model.inference import optimize_for_inference
 from egonemo.model.network import EgoNeMo
 from egonemo.model.presets import EgoNeMoConfig
@@ -355,6 +356,10 @@ class LidarMoDField:
         return self._fast_head.arrays(np.asarray(xy, dtype=np.float64))
 
 
+ScanField = LidarMoDField | RotationEnsembleField
+"""What :meth:`MoDEstimator.estimate` returns: one reading of the scan, or an ensemble of turns."""
+
+
 class MoDEstimator:
     """A trained EgoNeMo in evaluation mode, ready to map scans to MoD fields."""
 
@@ -364,11 +369,18 @@ class MoDEstimator:
         config: EgoNeMoConfig,
         device: torch.device,
         optimize: bool = True,
+        rotations: int = 1,
     ) -> None:
         """``optimize``: estimate with the inference form of the model (BatchNorm folded, small
         convolutions as matmuls, the pillars as compiled loops:
         :func:`~egonemo.model.inference.optimize_for_inference`, the same outputs within 1e-5);
-        False runs the modules as trained."""
+        False runs the modules as trained. ``rotations``: read each scan under that many turns
+        and average the maps (:mod:`egonemo.model.ensemble`; 1, the paper's single reading,
+        gives a :class:`LidarMoDField`, more a :class:`RotationEnsembleField` at that many
+        times the encoder's cost)."""
+        rotation_angles(rotations)  # raises ValueError for anything but an integer >= 1
+        self.rotations = rotations
+        """How many turns of each scan :meth:`estimate` reads (1: the paper's model)."""
         self.model = model.to(device).eval()
         """The network as trained (eval mode): its weights, config and state dict."""
         self.config = config
@@ -383,10 +395,11 @@ class MoDEstimator:
         config: EgoNeMoConfig,
         device: str | torch.device | None = None,
         optimize: bool = True,
+        rotations: int = 1,
     ) -> MoDEstimator:
         """Wrap an in-memory model (by default on the device its weights are on)."""
         dev = next(model.parameters()).device if device is None else resolve_device(device)
-        return cls(model, config, dev, optimize)
+        return cls(model, config, dev, optimize, rotations)
 
     @classmethod
     def from_checkpoint(
@@ -394,9 +407,10 @@ class MoDEstimator:
         path: str | os.PathLike[str],
         device: str | torch.device = "cpu",
         optimize: bool = True,
+        rotations: int = 1,
     ) -> MoDEstimator:
         """Load a checkpoint written by :func:`save_checkpoint`; ``device`` may be ``"auto"``;
-        ``optimize`` as in the constructor."""
+        ``optimize`` and ``rotations`` as in the constructor."""
         payload, config = load_checkpoint(path)
         model = EgoNeMo(config.model)
         try:
@@ -405,7 +419,7 @@ class MoDEstimator:
             raise CheckpointError(
                 f"checkpoint {path}: the weights do not fit the model its config describes: {err}"
             ) from err
-        return cls(model, config, resolve_device(device), optimize)
+        return cls(model, config, resolve_device(device), optimize, rotations)
 
     @classmethod
     def pretrained(
@@ -413,17 +427,16 @@ class MoDEstimator:
         name: str = "egonemo-synth",
         device: str | torch.device = "auto",
         optimize: bool = True,
+        rotations: int = 1,
     ) -> MoDEstimator:
         """A model that ships with the package (:mod:`egonemo.pretrained`; its card is
         ``docs/pretrained.md``), its file checked against its recorded SHA-256."""
         from egonemo.pretrained import pretrained_checkpoint
 
-        return cls.from_checkpoint(pretrained_checkpoint(name), device=device, optimize=optimize)
+        return cls.from_checkpoint(pretrained_checkpoint(name), device, optimize, rotations)
 
     @torch.no_grad()
-    def estimate(
-        self, points: npt.ArrayLike | Tensor, padding: Padding = "border"
-    ) -> LidarMoDField:
+    def estimate(self, points: npt.ArrayLike | Tensor, padding: Padding = "border") -> ScanField:
         """The MoD field of one scan ``(N, 3|4)`` (x, y, z[, intensity]) in its base frame;
         ``padding``: what it answers outside the crop (:class:`LidarMoDField`)."""
         return self.estimate_batch([points], padding)[0]
@@ -431,9 +444,18 @@ class MoDEstimator:
     @torch.no_grad()
     def estimate_batch(
         self, scans: Sequence[npt.ArrayLike | Tensor], padding: Padding = "border"
-    ) -> list[LidarMoDField]:
-        """One field per scan, encoded in a single forward pass."""
+    ) -> list[ScanField]:
+        """One field per scan, encoded in a single forward pass (with its ``rotations`` turns
+        of every scan)."""
         clouds = [_as_points(p, self.device) for p in scans]
         model = self.inference_model
-        bev = model.encode(clouds)  # (B, C, H, W)
-        return [LidarMoDField(model, bev[i : i + 1], padding) for i in range(len(clouds))]
+        if self.rotations == 1:
+            bev = model.encode(clouds)  # (B, C, H, W)
+            return [LidarMoDField(model, bev[i : i + 1], padding) for i in range(len(clouds))]
+        angles = rotation_angles(self.rotations)
+        bev = model.encode([rotate_cloud(c, a) for c in clouds for a in angles])  # (B·R, ...)
+        members = [LidarMoDField(model, bev[i : i + 1], padding) for i in range(len(bev))]
+        r = len(angles)
+        return [
+            RotationEnsembleField(angles, members[i * r : (i + 1) * r]) for i in range(len(clouds))
+        ]

@@ -30,7 +30,7 @@ import torch
 from torch import Tensor
 
 from egonemo.field import mixture_log_prob
-from egonemo.geometry import rotate_about_sensor
+from egonemo.geometry import rotation_z
 from egonemo.mixture import SWGMM, check_query_shapes
 from egonemo.model.bev import BEVGrid
 
@@ -81,7 +81,7 @@ class RotationEnsembleField:
 
     def _member_positions(self, xy: np.ndarray) -> list[np.ndarray]:
         """``xy (M, 2)`` in each member's turned frame."""
-        return [rotate_about_sensor(a, points_xy=xy)[0] for a in self.angles]  # type: ignore[misc]
+        return [xy @ rotation_z(a)[:2, :2].T for a in self.angles]
 
     def _log_shares(self, local: list[np.ndarray]) -> np.ndarray:
         """``(R, M)`` log of each member's share at each position: 1/n over the n members whose

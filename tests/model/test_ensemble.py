@@ -185,7 +185,8 @@ def test_cli_rotations(
     out = tmp_path / "mod.csv"
     args = ["estimate", "--checkpoint", str(ckpt), "--scan", str(scan), "--out", str(out)]
     assert main([*args, "--device", "cpu", "--rotations", "4", "--set", "step_m=1.0"]) == 0
-    assert "rotations: 4" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "rotations: 4" in printed and "K=12 components (4 rotations x 3)" in printed
     rows = np.loadtxt(out, delimiter=",", skiprows=1)
     assert rows.shape == (100 * 4 * EgoNeMo(cfg.model).num_components, 11)
     assert main([*args, "--rotations", "0"]) != 0

@@ -132,8 +132,10 @@ def run(args: argparse.Namespace) -> int:
             model_config=np.array(config_to_yaml(estimator.config)),
         )
     atomic_write_bytes(out, buffer.getvalue())
+    k = estimator.model.num_components
+    turns = f" ({cfg.rotations} rotations x {k})" if cfg.rotations > 1 else ""
     print(
-        f"wrote {out}: {len(xy)} positions x K={mix.num_components} components "
+        f"wrote {out}: {len(xy)} positions x K={mix.num_components} components{turns} "
         f"({len(points)} points in, device {estimator.device})"
     )
     return 0

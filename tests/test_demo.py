@@ -17,6 +17,8 @@ from egonemo.evaluate import CEILING, FLOOR
 def test_every_demo_setting_is_documented() -> None:
     docs = field_docs(DemoConfig)
     assert docs and all(docs.values())
+    with pytest.raises(ValueError, match="rotations must be an integer >= 1, got 0"):
+        DemoConfig(rotations=0)
 
 
 @pytest.mark.slow

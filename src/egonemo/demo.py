@@ -49,6 +49,14 @@ class DemoConfig:
     """Training epochs per model (default: 8, the quick demo 5)."""
     device: str = "auto"
     """Device for estimation: auto, cpu, cuda."""
+    rotations: int = 1
+    """Test-time turns of each scan whose maps are averaged, in the scores, the trajectories
+    and the figures (1: the paper's single reading; docs/model.md, "Test-time rotations")."""
+
+    def __post_init__(self) -> None:
+        from egonemo.model.ensemble import rotation_angles
+
+        rotation_angles(self.rotations)  # an integer >= 1, or ValueError
 
 
 class DemoProfile(NamedTuple):
@@ -283,6 +291,7 @@ def run_demo(cfg: DemoConfig) -> DemoResult:
         splits=("test_known", *UNKNOWN_PARTS),
         scan_every=2,
         device=cfg.device,
+        rotations=cfg.rotations,
         seed=cfg.seed,
     )
     save_config(eval_cfg, out / "configs" / "evaluate.yaml")
@@ -291,7 +300,9 @@ def run_demo(cfg: DemoConfig) -> DemoResult:
     stage("predict trajectories on the unknown locations")
     windows = WindowConfig(future_steps=max(profile.horizons))
     method = MethodConfig()
-    estimator = MoDEstimator.from_checkpoint(checkpoints["ours"], device=cfg.device)
+    estimator = MoDEstimator.from_checkpoint(
+        checkpoints["ours"], device=cfg.device, rotations=cfg.rotations
+    )
     predictions: dict[str, PredictionSet] = {}
     for title, sequences in _open_parts(data).items():
         results, pooled = predict_on_sequences(

@@ -146,7 +146,8 @@ def write_report(
     splits = yaml.safe_load((data / "splits.yaml").read_text())
     families: dict[str, str] = splits["locations"]
     estimators = {
-        n: MoDEstimator.from_checkpoint(p, device=cfg.device) for n, p in checkpoints.items()
+        n: MoDEstimator.from_checkpoint(p, device=cfg.device, rotations=cfg.rotations)
+        for n, p in checkpoints.items()
     }
 
     rep = Report("EgoNeMo demo: maps of pedestrian dynamics from one LiDAR scan")
@@ -175,6 +176,12 @@ def write_report(
         "help the motion head learn direction in few steps). Each model is scored with its "
         "final weights (`last.ckpt`). The paper's full-size presets are "
         "`egonemo train --preset ...` without the overrides in the configs below."
+        + (
+            f" Every scan is read under {cfg.rotations} turns about the sensor and the maps "
+            "averaged (test-time rotations, not the paper's: docs/model.md)."
+            if cfg.rotations > 1
+            else ""
+        )
     )
 
     rep.heading("Negative log-likelihood (the paper's protocol) against a floor and a ceiling")

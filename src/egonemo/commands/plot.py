@@ -93,7 +93,8 @@ def _register_scan_plot(name: str, help_text: str) -> Callable[..., None]:
         parser.add_argument("--frame", type=int, help="frame with a point cloud")
         parser.add_argument("--cell-m", type=float, default=1.0, help="arrow/cell spacing, m")
         parser.add_argument("--device", default="auto", help="auto, cpu, cuda")
-        add_rotations_argument(parser)
+        if name in _NEEDS_MAP:
+            add_rotations_argument(parser)
         parser.add_argument("--out", default=f"{name}.png", help="image file to write")
         parser.set_defaults(run=_run_scan_plot, plot=name)
 

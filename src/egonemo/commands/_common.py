@@ -93,17 +93,19 @@ def add_rotations_argument(parser: argparse.ArgumentParser, default: int | None 
 def load_estimator(checkpoint: str | None, device: str, rotations: int = 1) -> Any:
     """The :class:`MoDEstimator` of a ``--checkpoint`` argument (saying so when it is the
     packaged default), reading each scan under ``rotations`` turns."""
+    from egonemo.model.ensemble import rotation_angles
     from egonemo.model.estimator import MoDEstimator
     from egonemo.pretrained import checkpoint_label, resolve_checkpoint
 
-    if checkpoint is None:
-        print(f"using {checkpoint_label(None)}")
     try:
-        return MoDEstimator.from_checkpoint(
-            resolve_checkpoint(checkpoint), device=device, rotations=rotations
-        )
+        rotation_angles(rotations)
     except ValueError as err:
         raise EgonemoError(str(err)) from err
+    if checkpoint is None:
+        print(f"using {checkpoint_label(None)}")
+    return MoDEstimator.from_checkpoint(
+        resolve_checkpoint(checkpoint), device=device, rotations=rotations
+    )
 
 
 def add_scan_arguments(source: Any, parser: argparse.ArgumentParser) -> None:

@@ -274,6 +274,18 @@ class SWGMM:
             windings,
         )
 
+    def parameters(self) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]:
+        """The stored parametrisation that :meth:`from_parameters` takes, each ``(..., K)``:
+        log-weights, mean speeds, mean headings, speed and heading stds, correlations."""
+        return (
+            self.log_weights,
+            self.mean_speed,
+            self.mean_heading,
+            self.std_speed,
+            self.std_heading,
+            self.rho,
+        )
+
     @staticmethod
     def raw_bias_init(num_components: int, mean_speed_mps: float = 1.0, std: float = 0.5) -> Tensor:
         """Output-layer bias ``(6K,)`` that starts every component at a sensible place.

@@ -8,7 +8,6 @@ from collections.abc import Sequence
 from typing import Any, TypeVar
 
 from egonemo.config import config_to_yaml, load_config
-from egonemo.errors import EgonemoError
 
 T = TypeVar("T")
 
@@ -93,14 +92,9 @@ def add_rotations_argument(parser: argparse.ArgumentParser, default: int | None 
 def load_estimator(checkpoint: str | None, device: str, rotations: int = 1) -> Any:
     """The :class:`MoDEstimator` of a ``--checkpoint`` argument (saying so when it is the
     packaged default), reading each scan under ``rotations`` turns."""
-    from egonemo.model.ensemble import rotation_angles
     from egonemo.model.estimator import MoDEstimator
     from egonemo.pretrained import checkpoint_label, resolve_checkpoint
 
-    try:
-        rotation_angles(rotations)
-    except ValueError as err:
-        raise EgonemoError(str(err)) from err
     if checkpoint is None:
         print(f"using {checkpoint_label(None)}")
     return MoDEstimator.from_checkpoint(

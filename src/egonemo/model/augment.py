@@ -27,7 +27,7 @@ def random_yaw(generator: torch.Generator) -> float:
     return float(torch.rand((), generator=generator, dtype=torch.float64)) * 2 * math.pi
 
 
-def _rotate_xy(xy: Tensor, yaw_rad: float) -> Tensor:
+def rotate_xy(xy: Tensor, yaw_rad: float) -> Tensor:
     """Rotate positions ``(..., 2)`` counter-clockwise by ``yaw_rad``."""
     c, s = math.cos(yaw_rad), math.sin(yaw_rad)
     x, y = xy[..., 0], xy[..., 1]
@@ -42,12 +42,12 @@ def rotate_sample(sample: ScanSample, yaw_rad: float, grid: BEVGrid) -> ScanSamp
     cell); ``frequency_valid`` ``(H, W)`` is set whenever the sample has a frequency score.
     """
     points = sample.points.clone()
-    points[:, :2] = _rotate_xy(sample.points[:, :2], yaw_rad)
+    points[:, :2] = rotate_xy(sample.points[:, :2], yaw_rad)
     motion = sample.motion.clone()
-    motion[:, :2] = _rotate_xy(sample.motion[:, :2], yaw_rad)
+    motion[:, :2] = rotate_xy(sample.motion[:, :2], yaw_rad)
     motion[:, 3] = wrap_heading(sample.motion[:, 3] + yaw_rad)
     # Each new cell reads the old map where it came from: R(−ψ) · centre.
-    source = _rotate_xy(grid.centres_xy(device=sample.points.device).double(), -yaw_rad)
+    source = rotate_xy(grid.centres_xy(device=sample.points.device).double(), -yaw_rad)
     ix, iy, inside = grid.cell_index(source)  # (H, W) each
     n = grid.num_cells
     ix, iy = ix.clamp(0, n - 1), iy.clamp(0, n - 1)

@@ -29,9 +29,11 @@ import numpy.typing as npt
 import torch
 from torch import Tensor
 
+from egonemo.config import ConfigError
 from egonemo.field import mixture_log_prob
 from egonemo.geometry import rotation_z
 from egonemo.mixture import SWGMM, check_query_shapes
+from egonemo.model.augment import rotate_xy
 from egonemo.model.bev import BEVGrid
 
 if TYPE_CHECKING:
@@ -43,19 +45,17 @@ gives no NaN where a weight multiplies its own logarithm."""
 
 
 def rotation_angles(rotations: int) -> list[float]:
-    """The R turns of a test-time ensemble, ``2πk/R`` for k = 0…R−1, radians."""
+    """The R turns of a test-time ensemble, ``2πk/R`` for k = 0…R−1, radians; a
+    :class:`~egonemo.config.ConfigError` (a ValueError) unless R is an integer >= 1."""
     if isinstance(rotations, bool) or not isinstance(rotations, int) or rotations < 1:
-        raise ValueError(f"rotations must be an integer >= 1, got {rotations!r}")
+        raise ConfigError(f"rotations must be an integer >= 1, got {rotations!r}")
     return [2.0 * math.pi * k / rotations for k in range(rotations)]
 
 
 def rotate_cloud(points: Tensor, angle_rad: float) -> Tensor:
     """A cloud ``(N, 3|4)`` turned by ``angle_rad`` about the sensor's z (other columns kept)."""
-    c, s = math.cos(angle_rad), math.sin(angle_rad)
     out = points.clone()
-    x, y = points[:, 0], points[:, 1]
-    out[:, 0] = c * x - s * y
-    out[:, 1] = s * x + c * y
+    out[:, :2] = rotate_xy(points[:, :2], angle_rad)
     return out
 
 
@@ -72,7 +72,6 @@ class RotationEnsembleField:
             raise ValueError("give one member field per angle, at least one")
         self.angles = [float(a) for a in angles]
         self.members = list(members)
-        self.model = members[0].model
         self.grid: BEVGrid = members[0].grid
         self.device = members[0].bev.device
         self._frequency: Tensor | None = None
@@ -106,18 +105,7 @@ class RotationEnsembleField:
         for k, (angle, member, p) in enumerate(zip(self.angles, self.members, local, strict=True)):
             arrays = member.query_arrays(p)
             if arrays is None:  # off the CPU: the member's own forward
-                mix = member.query(p)
-                arrays = tuple(
-                    t.detach().double().cpu().numpy()
-                    for t in (
-                        mix.log_weights,
-                        mix.mean_speed,
-                        mix.mean_heading,
-                        mix.std_speed,
-                        mix.std_heading,
-                        mix.rho,
-                    )
-                )
+                arrays = tuple(t.double().cpu().numpy() for t in member.query(p).parameters())
             lw, speed, heading, std_speed, std_heading, rho = arrays
             parts[0].append(lw + shares[k][:, None])
             parts[2].append(np.mod(heading - angle, 2.0 * np.pi))

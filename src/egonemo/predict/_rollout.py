@@ -103,8 +103,7 @@ def mixture_arrays(
     support = (
         np.ones(len(xy), dtype=bool) if query_outside else field_support(field, query_xy).numpy()
     )
-    fields = (mix.log_weights, mix.mean_speed, mix.mean_heading, mix.std_speed)
-    return (*(f64(p) for p in (*fields, mix.std_heading, mix.rho)), support)
+    return (*(f64(p) for p in mix.parameters()), support)
 
 
 def to_output(result: Tensor, like: npt.ArrayLike | Tensor) -> np.ndarray | Tensor:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 from pathlib import Path
 
@@ -403,3 +404,50 @@ def test_train_sequences_choose_the_training_set(dataset: Path, tmp_path: Path) 
     assert loaders("seq-a_0, seq-c_0") == ["seq-a_0", "seq-c_0"]
     with pytest.raises(DataError, match="seq-x_0"):
         loaders("seq-a_0, seq-x_0")
+
+
+def test_init_from_starts_a_new_run_from_a_checkpoints_weights(
+    dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from egonemo.config import ConfigError
+    from egonemo.model.estimator import load_checkpoint
+    from egonemo.train.module import EgoNeMoModule
+    from egonemo.train.run import load_initial_weights
+
+    first = train(
+        resolve_train_config(
+            "motion",
+            "points",
+            None,
+            [*TINY, f"run.data={dataset}", f"run.out={tmp_path / 'a'}", "run.max_epochs=1"],
+        )
+    )
+    tuned = resolve_train_config(
+        "motion",
+        "points",
+        None,
+        [*TINY, f"run.out={tmp_path / 'b'}", f"run.init_from={first.last_checkpoint}"],
+    )
+    module = EgoNeMoModule(tuned.experiment)
+    assert load_initial_weights(module, tuned.run.init_from) == first.steps
+    saved, _ = load_checkpoint(first.last_checkpoint)
+    for key, value in module.model.state_dict().items():
+        torch.testing.assert_close(value, saved["state_dict"][key])
+
+    # A run from them: a fresh step count, and it says where it started.
+    second = train(
+        dataclasses.replace(
+            tuned, run=dataclasses.replace(tuned.run, data=str(dataset), max_epochs=1)
+        )
+    )
+    assert second.steps == first.steps  # one epoch each, counted from 0
+    assert f"starting from the weights of {first.last_checkpoint}" in capsys.readouterr().out
+
+    wider = resolve_train_config(
+        "motion",
+        "points",
+        None,
+        [*TINY, "experiment.model.motion_head.hidden=[32, 8]"],
+    )
+    with pytest.raises(ConfigError, match=r"run.init_from=.* experiment.model.motion_head.hidden"):
+        load_initial_weights(EgoNeMoModule(wider.experiment), str(first.last_checkpoint))

@@ -32,6 +32,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="continue RUN_DIR's last.ckpt with RUN_DIR/config.yaml; settings given must agree "
         "with it, except how long (--max-epochs) and on what hardware",
     )
+    parser.add_argument(
+        "--init-from",
+        dest="run_init_from",
+        metavar="CKPT",
+        help="fine-tune: start from this checkpoint's weights (or pretrained:egonemo-synth); "
+        "its network settings must be the run's (e.g. --config configs/pretrained.yaml)",
+    )
     parser.add_argument("--max-epochs", dest="run_max_epochs", type=int)
     parser.add_argument("--limit-scans", dest="run_limit_scans", type=int)
     parser.add_argument("--workers", dest="run_workers", type=int, help="DataLoader workers")
@@ -46,6 +53,7 @@ _FLAGS = {
     "run_data": "run.data",
     "run_out": "run.out",
     "experiment_seed": "experiment.seed",
+    "run_init_from": "run.init_from",
     "run_max_epochs": "run.max_epochs",
     "run_limit_scans": "run.limit_scans",
     "run_workers": "run.workers",

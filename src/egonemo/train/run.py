@@ -62,6 +62,12 @@ class RunConfig:
     written by ``egonemo preprocess``."""
     out: str = "runs/egonemo"
     """The run folder (checkpoints/, logs/, config.yaml, cache/ for raw data)."""
+    init_from: str = ""
+    """Start from the network weights of this checkpoint (a file that
+    :meth:`egonemo.MoDEstimator.from_checkpoint` reads, or ``pretrained:NAME``) instead of a
+    fresh initialisation: fine-tuning. Its network settings (``experiment.model``, precision
+    aside) must be the run's; the optimiser, the schedule and the step count start afresh.
+    Empty: train from scratch."""
     max_epochs: int | None = None
     """Stop after this many epochs (default: the experiment's ``optim.epochs``)."""
     limit_scans: int | None = None
@@ -460,6 +466,9 @@ def train(cfg: TrainConfig, resume: bool = False) -> RunResult:
     pl.seed_everything(exp.seed, workers=True, verbose=False)
     module = EgoNeMoModule(exp, seed=exp.seed, data_manifest_hash=loaders.manifest_hash)
     start = find_resume_point(ckpt_dir, module, loaders.manifest_hash) if resume else None
+    init_step = None
+    if cfg.run.init_from and start is None:
+        init_step = load_initial_weights(module, cfg.run.init_from)
     monitor = VAL_MOVING_NLL if loaders.val is not None else "train/loss"
     trainer, best = _trainer(cfg, monitor)
     # Checked: from here on the run folder is written.
@@ -471,6 +480,11 @@ def train(cfg: TrainConfig, resume: bool = False) -> RunResult:
         f"training on {len(loaders.train.dataset)} scans of {len(loaders.train_sequences)} "  # type: ignore[arg-type]
         f"sequences; sanity check on {', '.join(loaders.val_sequences) or 'none'}"
         + ("" if start is None else f"; resuming {start.path} at step {start.global_step}")
+        + (
+            ""
+            if init_step is None
+            else f"; starting from the weights of {cfg.run.init_from} (its step {init_step})"
+        )
     )
     trainer.fit(
         module,
@@ -486,6 +500,30 @@ def train(cfg: TrainConfig, resume: bool = False) -> RunResult:
         epochs=trainer.current_epoch,
         steps=trainer.global_step,
     )
+
+
+def load_initial_weights(module: EgoNeMoModule, spec: str) -> int:
+    """Load the network weights of checkpoint ``spec`` (a path or ``pretrained:NAME``) into
+    ``module`` for fine-tuning; returns the step they were saved at.
+
+    Raises :class:`~egonemo.config.ConfigError` naming ``run.init_from`` when the checkpoint's
+    network settings differ from the run's (``precision`` may differ: it changes no weight).
+    """
+    from egonemo.model.estimator import load_checkpoint
+    from egonemo.pretrained import resolve_checkpoint
+
+    payload, config = load_checkpoint(resolve_checkpoint(spec))
+    theirs = config_to_dict(dataclasses.replace(config.model, precision="auto"))
+    ours = config_to_dict(dataclasses.replace(module.config.model, precision="auto"))
+    wrong = differing_keys(theirs, ours, prefix="experiment.model.")
+    if wrong:
+        raise ConfigError(
+            f"run.init_from={spec}: its network differs from the run's in "
+            f"{', '.join(wrong[:5])}{' …' if len(wrong) > 5 else ''}; train with its settings "
+            "(e.g. --config configs/pretrained.yaml for the packaged model)"
+        )
+    module.model.load_state_dict(payload["state_dict"])
+    return int(payload["step"])
 
 
 def _trainer(cfg: TrainConfig, monitor: str) -> tuple[pl.Trainer, ModelCheckpoint]:

@@ -18,6 +18,11 @@ and sent to one extra "discard" pillar that is cut off the canvas. The pillar ma
 a zero canvas, which equals ``include_self=False`` because the features are ReLU outputs
 (≥ 0) and empty pillars read 0. The graphs are float32 whatever ``model.precision`` says.
 
+The graphs are the network only: a model with ``model.canonical: diagonal-walls`` reads a scan
+turned into its canonical frame, so a caller turns points and query positions by
+:func:`egonemo.model.canonical.canonical_turn` first and subtracts that turn from the mean
+headings (``egonemo export`` says so).
+
 Not exported: occupancy-input models and the geometry frame (their occupancy image takes a
 floor quantile and Gaussian filters of the scan; :func:`export_onnx` raises for them).
 """

@@ -443,6 +443,12 @@ def test_init_from_starts_a_new_run_from_a_checkpoints_weights(
     assert second.steps == first.steps  # one epoch each, counted from 0
     assert f"starting from the weights of {first.last_checkpoint}" in capsys.readouterr().out
 
+    # The frame a scan is read in changes no weight: a model may be fine-tuned into one.
+    canonical = resolve_train_config(
+        "motion", "points", None, [*TINY, "experiment.model.canonical=diagonal-walls"]
+    )
+    assert load_initial_weights(EgoNeMoModule(canonical.experiment), tuned.run.init_from) > 0
+
     wider = resolve_train_config(
         "motion",
         "points",

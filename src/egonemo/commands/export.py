@@ -60,6 +60,13 @@ def run(args: argparse.Namespace) -> int:
     model = MoDEstimator.from_checkpoint(checkpoint, device="cpu").model
     paths = export_onnx(model, args.out)
     print(f"wrote {paths.encoder} and {paths.motion}")
+    if model.cfg.canonical != "none":
+        print(
+            "note: this model reads scans in their canonical frame (model.canonical: "
+            f"{model.cfg.canonical}): turn the points and query positions by "
+            "egonemo.model.canonical.canonical_turn(points) before the graphs and subtract that "
+            "turn from their mean headings (docs/model.md, 'A canonical frame')"
+        )
     check = verify_export(model, paths)
     print(
         f"max abs difference to PyTorch (onnxruntime, random scans): bev {check.bev:.2e}, "

@@ -17,6 +17,7 @@ the start of each epoch.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +34,7 @@ from egonemo.errors import DataError
 from egonemo.model.augment import random_yaw, rotate_sample
 from egonemo.model.batch import ScanSample
 from egonemo.model.bev import BEVGrid
+from egonemo.model.canonical import canonical_turn
 from egonemo.model.sampling import grid_sampling_mask
 
 
@@ -47,6 +49,10 @@ class DatasetConfig:
     """Only these manifest keys (``<split root>/<sequence>``) of those splits; empty: all."""
     random_rotation: bool = True
     """Turn each item by a uniform random azimuth (the paper trains under random rotations)."""
+    canonical: bool = False
+    """Turn each item into its canonical frame, walls at 45° to the grid
+    (:func:`egonemo.model.canonical.canonical_turn`; for ``model.canonical: diagonal-walls``);
+    with ``random_rotation``, a random quarter turn on top instead of a uniform azimuth."""
     grid_sampling: bool = True
     """Keep at most one motion sample per grid cell (the paper's GS)."""
     grid_cell_m: float = 0.2
@@ -226,9 +232,17 @@ class ScanRecordDataset(torch.utils.data.Dataset[ScanItem]):
 
     def __getitem__(self, index: int) -> ScanItem:
         generator = item_generator(self.cfg.seed, self.epoch, index)
-        angle = random_yaw(generator) if self.cfg.random_rotation else 0.0
+        record = self.record(index)
+        if self.cfg.canonical:
+            quarter = (
+                int(torch.randint(4, (), generator=generator)) if self.cfg.random_rotation else 0
+            )
+            points = torch.from_numpy(np.array(record.points[:, :3], dtype=np.float32))
+            angle = canonical_turn(points, GRID) + quarter * math.pi / 2
+        else:
+            angle = random_yaw(generator) if self.cfg.random_rotation else 0.0
         cell_m = self.cfg.grid_cell_m if self.cfg.grid_sampling else None
-        return to_item(self.record(index), angle, cell_m, generator)
+        return to_item(record, angle, cell_m, generator)
 
 
 def collate_scans(items: Sequence[ScanItem]) -> ScanBatch:

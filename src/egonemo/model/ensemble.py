@@ -59,42 +59,6 @@ def rotate_cloud(points: Tensor, angle_rad: float) -> Tensor:
     return out
 
 
-def combine_members(members: SWGMM, angles: Sequence[float], inside: Tensor) -> SWGMM:
-    """The ensemble's mixtures from its members', batched (the training-time form of
-    :class:`RotationEnsembleField`, used by rotation self-distillation).
-
-    ``members`` has batch shape ``(R·B, M)``, member k's B scans at rows kB…(k+1)B − 1, each
-    read at the positions turned by ``angles[k]``; ``inside (R·B, M)`` says whether that turned
-    position lies in the member's crop. Returns batch shape ``(B, M)`` with R·K components:
-    headings turned back by each member's angle, weights shared among the members whose crop
-    holds the position (all of them where none does).
-    """
-    r = len(angles)
-    lw, speed, heading, std_speed, std_heading, rho = (
-        t.reshape(r, -1, *t.shape[1:]) for t in members.parameters()
-    )  # (R, B, M, K)
-    turn = torch.tensor(angles, dtype=heading.dtype, device=heading.device)
-    heading = heading - turn[:, None, None, None]
-    held = inside.reshape(r, -1, inside.shape[-1])  # (R, B, M)
-    held = held | ~held.any(dim=0, keepdim=True)
-    count = held.sum(dim=0, keepdim=True).to(lw.dtype)
-    share = torch.where(held, -torch.log(count), torch.full_like(count, LOG_ZERO))
-    lw = lw + share[..., None]
-
-    def side_by_side(t: Tensor) -> Tensor:  # (R, B, M, K) -> (B, M, R·K)
-        return t.permute(1, 2, 0, 3).reshape(*t.shape[1:3], -1)
-
-    return SWGMM.from_parameters(
-        side_by_side(lw),
-        side_by_side(speed),
-        side_by_side(heading),
-        side_by_side(std_speed),
-        side_by_side(std_heading),
-        side_by_side(rho),
-        windings=members.windings,
-    )
-
-
 class RotationEnsembleField:
     """The map of one scan as the average of its maps under R turns (module docstring).
 

@@ -37,6 +37,7 @@ from egonemo.errors import CheckpointError, EgonemoError
 from egonemo.field import mixture_log_prob
 from egonemo.mixture import SWGMM, check_query_shapes
 from egonemo.model.bev import BEVGrid, Padding, bilinear_sample
+from egonemo.model.canonical import canonical_turn
 from egonemo.model.ensemble import RotationEnsembleField, rotate_cloud, rotation_angles
 from egonemo.model.inference import optimize_for_inference
 from egonemo.model.network import EgoNeMo
@@ -449,13 +450,25 @@ class MoDEstimator:
         of every scan)."""
         clouds = [_as_points(p, self.device) for p in scans]
         model = self.inference_model
-        if self.rotations == 1:
+        canonical = self.config.model.canonical != "none"
+        if self.rotations == 1 and not canonical:
             bev = model.encode(clouds)  # (B, C, H, W)
             return [LidarMoDField(model, bev[i : i + 1], padding) for i in range(len(clouds))]
-        angles = rotation_angles(self.rotations)
-        bev = model.encode([rotate_cloud(c, a) for c in clouds for a in angles])  # (B·R, ...)
+        # Each scan's turns: 2πk/R from its canonical frame (from its own frame if it has none).
+        angles = [
+            [
+                a + (canonical_turn(c, model.grid) if canonical else 0.0)
+                for a in rotation_angles(self.rotations)
+            ]
+            for c in clouds
+        ]
+        turned = [
+            rotate_cloud(c, a) for c, turns in zip(clouds, angles, strict=True) for a in turns
+        ]
+        bev = model.encode(turned)  # (B·R, ...)
         members = [LidarMoDField(model, bev[i : i + 1], padding) for i in range(len(bev))]
-        r = len(angles)
+        r = self.rotations
         return [
-            RotationEnsembleField(angles, members[i * r : (i + 1) * r]) for i in range(len(clouds))
+            RotationEnsembleField(turns, members[i * r : (i + 1) * r])
+            for i, turns in enumerate(angles)
         ]

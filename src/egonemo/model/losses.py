@@ -64,38 +64,12 @@ def motion_nll(mixture: SWGMM, speed_mps: Tensor, heading_rad: Tensor, mask: Ten
     # because NaN · 0 is still NaN in the backward pass.
     speed = torch.where(mask, speed_mps, torch.ones_like(speed_mps))
     heading = torch.where(mask, heading_rad, torch.zeros_like(heading_rad))
-    return _per_scan_mean(-mixture.log_prob(speed, heading), mask)
-
-
-def _per_scan_mean(nll: Tensor, mask: Tensor) -> Tensor:
-    """Per-sample values ``(B, M)`` averaged over each scan's ``mask``, then over scans."""
+    nll = -mixture.log_prob(speed, heading)  # (B, M)
     nll = torch.where(mask, nll, torch.zeros_like(nll))
-    count = mask.to(nll.dtype).sum(dim=1)  # (B,) N_j
+    valid = mask.to(nll.dtype)
+    count = valid.sum(dim=1)  # (B,) N_j
     per_scan = nll.sum(dim=1) / count.clamp_min(1.0)
     return _mean_over_scans(per_scan, count > 0)
-
-
-def distillation_nll(
-    student: SWGMM,
-    teacher: SWGMM,
-    mask: Tensor,
-    samples: int,
-    generator: torch.Generator | None = None,
-) -> Tensor:
-    """Cross-entropy −E_teacher[log p_student], by ``samples`` Monte Carlo draws per position.
-
-    ``student`` and ``teacher`` have batch shape ``(B, M)`` (any component counts), ``mask
-    (B, M)`` marks real positions; averaged per scan, then over scans, like
-    :func:`motion_nll`. Minimising it over the student is minimising KL(teacher ‖ student); no
-    gradient reaches the teacher. Not in the paper: rotation self-distillation
-    (``loss.distill_weight``) uses it with the network's own rotation ensemble as teacher.
-    """
-    with torch.no_grad():
-        speed, heading = teacher.detach().sample(samples, generator)  # (S, B, M)
-        speed = torch.where(mask, speed, torch.ones_like(speed))
-        heading = torch.where(mask, heading, torch.zeros_like(heading))
-    nll = -student.log_prob(speed, heading).mean(dim=0)  # (B, M)
-    return _per_scan_mean(nll, mask)
 
 
 def cell_averaged_motion_nll(

@@ -17,19 +17,12 @@ import torch
 from torch import Tensor, nn
 
 from egonemo.mixture import SWGMM
-from egonemo.model.augment import rotate_xy
 from egonemo.model.backbone import BEVBackbone
 from egonemo.model.batch import Batch
 from egonemo.model.bev import Padding, bilinear_sample
-from egonemo.model.ensemble import combine_members, rotate_cloud, rotation_angles
 from egonemo.model.frame import FRAME_CHANNELS, FRAME_VECTOR_CHANNELS, local_frame
 from egonemo.model.heads import FrequencyHead, MotionHead
-from egonemo.model.losses import (
-    distillation_nll,
-    frequency_loss,
-    heading_bin_cross_entropy,
-    motion_nll,
-)
+from egonemo.model.losses import frequency_loss, heading_bin_cross_entropy, motion_nll
 from egonemo.model.occupancy import OccupancyEncoder, occupancy_image
 from egonemo.model.pillars import PillarEncoder
 from egonemo.model.presets import LossConfig, ModelConfig
@@ -64,8 +57,6 @@ class Losses(NamedTuple):
     """L_freq (0 when the preset has none)."""
     heading_aux: Tensor | None = None
     """The auxiliary heading cross-entropy (0 when not used)."""
-    distill: Tensor | None = None
-    """The rotation self-distillation cross-entropy (0 when not used)."""
 
 
 class EgoNeMo(nn.Module):
@@ -221,36 +212,8 @@ class EgoNeMo(nn.Module):
             heading_logits = self.heading_aux(inputs)
         return Outputs(bev, mixture, logits, heading_logits, frame_rad)
 
-    @torch.no_grad()
-    def rotation_teacher(self, batch: Batch, rotations: int) -> SWGMM:
-        """The test-time rotation ensemble of the batch's scans at its motion sample positions
-        (batch shape ``(B, M)``, R·K components), read with the running BatchNorm statistics
-        and without gradients: the target of rotation self-distillation.
-
-        Member k reads the scans turned by 2πk/R (:mod:`egonemo.model.ensemble`).
-        """
-        if batch.points is None:
-            raise ValueError("rotation self-distillation needs the batch's point clouds")
-        angles = rotation_angles(rotations)
-        clouds = [rotate_cloud(cloud, a) for a in angles for cloud in batch.points]
-        xy = torch.cat([rotate_xy(batch.motion_xy, a) for a in angles])  # (R·B, M, 2)
-        mask = batch.motion_mask.repeat(len(angles), 1)
-        was_training = self.training
-        self.eval()
-        try:
-            members = self.motion(self.encode(clouds), xy, mask)
-        finally:
-            self.train(was_training)
-        return combine_members(members, angles, self.grid.contains(xy))
-
-    def compute_losses(
-        self, outputs: Outputs, targets: Batch, cfg: LossConfig, teacher: SWGMM | None = None
-    ) -> Losses:
-        """The preset's losses of ``outputs`` against the targets held by ``targets``.
-
-        ``teacher``: the rotation ensemble's mixtures at the same positions
-        (:meth:`rotation_teacher`), needed when ``cfg.distill_weight`` > 0.
-        """
+    def compute_losses(self, outputs: Outputs, targets: Batch, cfg: LossConfig) -> Losses:
+        """The preset's losses of ``outputs`` against the targets held by ``targets``."""
         motion = motion_nll(
             outputs.mixture,
             targets.motion_speed_mps,
@@ -288,15 +251,7 @@ class EgoNeMo(nn.Module):
                 targets.motion_mask & (targets.motion_speed_mps >= MOVING_MIN_SPEED_MPS),
             )
             total = total + cfg.heading_aux_weight * aux
-        distill = torch.zeros_like(motion)
-        if cfg.distill_weight > 0:
-            if teacher is None:
-                raise ValueError("loss.distill_weight needs the rotation teacher's mixtures")
-            distill = distillation_nll(
-                outputs.mixture, teacher, targets.motion_mask, cfg.distill_samples
-            )
-            total = total + cfg.distill_weight * distill
-        return Losses(total, motion, freq, aux, distill)
+        return Losses(total, motion, freq, aux)
 
     def training_losses(
         self, batch: Batch, cfg: LossConfig, generator: torch.Generator | None = None
@@ -307,10 +262,7 @@ class EgoNeMo(nn.Module):
                 batch.motion_xy, batch.motion_mask, cfg.grid_sampling_cell_m, generator
             )
             batch = replace(batch, motion_mask=keep)
-        teacher = (
-            self.rotation_teacher(batch, cfg.distill_rotations) if cfg.distill_weight > 0 else None
-        )
-        return self.compute_losses(self(batch), batch, cfg, teacher)
+        return self.compute_losses(self(batch), batch, cfg)
 
 
 @functools.cache

@@ -18,6 +18,8 @@ from egonemo.model.heads import HeadingParam
 from egonemo.model.losses import FrequencyLossKind
 
 InputKind = Literal["points", "occupancy"]
+CanonicalKind = Literal["none", "diagonal-walls"]
+"""How a scan is turned before the network reads it (:mod:`egonemo.model.canonical`)."""
 
 #: The paper's training variants, in the order of its Table 2.
 PRESET_NAMES = (
@@ -191,6 +193,11 @@ class ModelConfig:
     """The motion head."""
     frequency_head: FrequencyHeadConfig | None = field(default_factory=FrequencyHeadConfig)
     """The frequency head, or null for a model without one (the ``motion`` preset)."""
+    canonical: CanonicalKind = "none"
+    """``none``: the scan is read as recorded (the paper). ``diagonal-walls`` (a deviation
+    from the paper): every scan, in training and at inference, is turned so that its dominant
+    wall direction lies at 45° to the pillar grid, and the map is turned back
+    (:mod:`egonemo.model.canonical`); training adds a random quarter turn."""
 
 
 @dataclass(frozen=True)
@@ -212,26 +219,12 @@ class LossConfig:
     heading_aux_steps: int = 0
     """Use the auxiliary loss only to warm up: its weight falls linearly from
     ``heading_aux_weight`` to 0 over this many steps (0: the full weight throughout)."""
-    distill_weight: float = 0.0
-    """Weight of rotation self-distillation (a deviation from the paper; 0: off): the
-    cross-entropy of the mixture under the network's own test-time rotation ensemble of the
-    same scan (:func:`egonemo.model.losses.distillation_nll`), which pulls a single reading
-    towards the ensemble's average."""
-    distill_rotations: int = 4
-    """Turns of the scan in the ensemble that self-distillation learns from (R forward passes
-    without gradients per scan and step)."""
-    distill_samples: int = 8
-    """Monte Carlo draws from the ensemble per motion sample for the distillation
-    cross-entropy."""
 
     def __post_init__(self) -> None:
         check_number("loss.frequency_weight", self.frequency_weight, at_least=0.0)
         check_number("loss.grid_sampling_cell_m", self.grid_sampling_cell_m, above=0.0)
         check_number("loss.heading_aux_weight", self.heading_aux_weight, at_least=0.0)
         check_number("loss.heading_aux_steps", self.heading_aux_steps, at_least=0)
-        check_number("loss.distill_weight", self.distill_weight, at_least=0.0)
-        check_number("loss.distill_rotations", self.distill_rotations, at_least=2)
-        check_number("loss.distill_samples", self.distill_samples, at_least=1)
 
 
 @dataclass(frozen=True)

@@ -105,6 +105,7 @@ def build_loaders(
         splits=("train",),
         sequences=tuple(train_seqs),
         random_rotation=config.data.random_azimuth_rotation,
+        canonical=config.model.canonical != "none",
         grid_sampling=config.loss.grid_sampling,
         grid_cell_m=config.loss.grid_sampling_cell_m,
         seed=config.seed,

@@ -89,13 +89,7 @@ class EgoNeMoModule(pl.LightningModule):
 
     def training_step(self, batch: Batch, batch_idx: int) -> torch.Tensor:
         # Grid sampling already happened in the dataset (DatasetConfig.grid_sampling).
-        cfg = self.step_losses()
-        teacher = (
-            self.model.rotation_teacher(batch, cfg.distill_rotations)
-            if cfg.distill_weight > 0
-            else None
-        )
-        losses = self.model.compute_losses(self.model(batch), batch, cfg, teacher)
+        losses = self.model.compute_losses(self.model(batch), batch, self.step_losses())
         size = len(batch.motion_mask)
         self.log("train/loss", losses.total, prog_bar=True, batch_size=size)
         self.log("train/motion_nll", losses.motion, batch_size=size)
@@ -103,8 +97,6 @@ class EgoNeMoModule(pl.LightningModule):
             self.log("train/frequency_loss", losses.frequency, batch_size=size)
         if self.config.loss.heading_aux_weight > 0 and losses.heading_aux is not None:
             self.log("train/heading_aux", losses.heading_aux, batch_size=size)
-        if cfg.distill_weight > 0 and losses.distill is not None:
-            self.log("train/distill", losses.distill, batch_size=size)
         return losses.total
 
     def step_losses(self) -> LossConfig:

@@ -507,14 +507,18 @@ def load_initial_weights(module: EgoNeMoModule, spec: str) -> int:
     ``module`` for fine-tuning; returns the step they were saved at.
 
     Raises :class:`~egonemo.config.ConfigError` naming ``run.init_from`` when the checkpoint's
-    network settings differ from the run's (``precision`` may differ: it changes no weight).
+    network settings differ from the run's (``precision`` and ``canonical`` may differ: they
+    change no weight, so a model may be fine-tuned into a canonical frame).
     """
     from egonemo.model.estimator import load_checkpoint
     from egonemo.pretrained import resolve_checkpoint
 
     payload, config = load_checkpoint(resolve_checkpoint(spec))
-    theirs = config_to_dict(dataclasses.replace(config.model, precision="auto"))
-    ours = config_to_dict(dataclasses.replace(module.config.model, precision="auto"))
+    # Neither the arithmetic nor the frame a scan is read in changes a weight.
+    theirs = config_to_dict(dataclasses.replace(config.model, precision="auto", canonical="none"))
+    ours = config_to_dict(
+        dataclasses.replace(module.config.model, precision="auto", canonical="none")
+    )
     wrong = differing_keys(theirs, ours, prefix="experiment.model.")
     if wrong:
         raise ConfigError(

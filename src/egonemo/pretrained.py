@@ -37,9 +37,15 @@ class PretrainedModel(NamedTuple):
 PRETRAINED: dict[str, PretrainedModel] = {
     "egonemo-synth": PretrainedModel(
         file="egonemo-synth.pt",
+        sha256="44dbf83159a98c3a6c29fb8b4798f2079669c22020693f984875ea4930aa4329",
+        summary="CPU recipe, 14,020 steps on 320 synthetic places seen by 4 LiDAR rigs, then "
+        "1,490 on 1,280 more read in a canonical frame (docs/pretrained.md)",
+    ),
+    "egonemo-synth-v1": PretrainedModel(
+        file="egonemo-synth-v1.pt",
         sha256="47677d394311716d0a68192382a1e62c12434916b302058d3e03695b6ba2fdf3",
-        summary="CPU recipe, 14,020 steps on 320 synthetic places seen by 4 LiDAR rigs "
-        "(docs/pretrained.md)",
+        summary="the first stage of egonemo-synth: 14,020 steps on 320 places, scans read as "
+        "recorded, as the paper reads them (docs/pretrained.md)",
     ),
     "egonemo-synth-edge": PretrainedModel(
         file="egonemo-synth-edge.pt",

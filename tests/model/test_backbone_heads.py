@@ -169,3 +169,15 @@ def test_lean_frequency_head_runs_at_half_resolution() -> None:
     assert torch.allclose(logits.reshape(-1), expected.reshape(-1), atol=1e-5)
     with pytest.raises(ValueError, match="stride must be 1 or 2"):
         FrequencyHead(in_channels=4, stride=4)
+
+
+@pytest.mark.parametrize("n", [1, 2, 11, 1000])
+@pytest.mark.parametrize("quantile", [0.0, 0.1, 0.5, 1.0])
+def test_floor_estimate_is_the_median_below_torchs_quantile(n: int, quantile: float) -> None:
+    # The order-statistic selection keeps exactly the points at or below torch.quantile's
+    # interpolated quantile, ties included (heights on a 0.5 m lattice have many).
+    gen = torch.Generator().manual_seed(n)
+    for z in (torch.randn(n, generator=gen), torch.round(torch.randn(n, generator=gen) * 2) / 2):
+        cloud = torch.column_stack([torch.zeros(n), torch.zeros(n), z])
+        want = z[z <= torch.quantile(z, quantile)].median()
+        assert torch.equal(estimate_floor_z(cloud, quantile), want)

@@ -9,6 +9,7 @@ pseudo-image of the pillar encoder's shape, so the same backbone and heads follo
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import torch
@@ -26,7 +27,11 @@ def estimate_floor_z(points: Tensor, quantile: float = 0.1) -> Tensor:
     z = points[:, 2]
     if z.numel() == 0:
         return z.new_zeros(())
-    low = z[z <= torch.quantile(z, quantile)]
+    # torch.quantile's linear interpolation lies in [z_(k), z_(k+1)] with k = ⌊q·(n − 1)⌋ and
+    # only reaches z_(k+1) when it equals z_(k), so ``z <= quantile`` keeps exactly the points
+    # ``z <= z_(k)``: the k-th order statistic is all it takes (a selection, not a sort).
+    k = math.floor(quantile * (z.numel() - 1))
+    low = z[z <= torch.kthvalue(z, k + 1).values]
     return low.median()
 
 

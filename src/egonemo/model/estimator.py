@@ -378,7 +378,9 @@ class MoDEstimator:
         False runs the modules as trained. ``rotations``: read each scan under that many turns
         and average the maps (:mod:`egonemo.model.ensemble`; 1, the paper's single reading,
         gives a :class:`LidarMoDField`, more a :class:`RotationEnsembleField` at that many
-        times the encoder's cost)."""
+        times the encoder's cost). A model with ``model.canonical`` reads each scan turned
+        into its canonical frame (:mod:`egonemo.model.canonical`), so its fields are always
+        :class:`RotationEnsembleField` s, the R turns counted from that frame."""
         rotation_angles(rotations)  # raises ValueError for anything but an integer >= 1
         self.rotations = rotations
         """How many turns of each scan :meth:`estimate` reads (1: the paper's model)."""

@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         dest="run_init_from",
         metavar="CKPT",
         help="fine-tune: start from this checkpoint's weights (or pretrained:egonemo-synth); "
-        "its network settings must be the run's (e.g. --config configs/pretrained.yaml)",
+        "its network settings must be the run's (e.g. --config configs/pretrained-canonical.yaml)",
     )
     parser.add_argument("--max-epochs", dest="run_max_epochs", type=int)
     parser.add_argument("--limit-scans", dest="run_limit_scans", type=int)

@@ -10,16 +10,16 @@ scan, in training and at inference, so that its dominant wall direction lies at 
 grid, and turns the map back. A model trained so sees walls in one orientation (up to a
 quarter turn) instead of all of them, which is less to learn and reads more consistently.
 
-The dominant wall direction is the doubled-doubled-angle mean of the occupancy image's
-gradients (the structure tensor's orientation for a four-fold pattern): with θ the direction
-of the Sobel gradient at each cell and w its squared magnitude,
+The dominant wall direction is the quadrupled-angle mean of the gradients of the occupancy
+image (the structure tensor's orientation, for a four-fold pattern of walls): with θ the
+direction of the Sobel gradient at each cell and w its squared magnitude,
 
     φ = ¼ atan2(Σ w sin 4θ, Σ w cos 4θ)                   (defined modulo 90°)
 
 of the same height band as the occupancy input (0.3–2 m above the scan's floor). A turned scan
 turns φ with it (modulo 90°, within about 4° on rooms turned by hand: the binary 0.2 m image
-aliases oblique walls; tested), so the canonical
-frame is the same for every turn of a scan up to a quarter turn. Training adds a random
+aliases oblique walls; tested), so the canonical frame is the same for every turn of a scan
+up to a quarter turn. Training adds a random
 quarter turn on top, so the network sees each scan in the four canonical orientations; at
 inference ``rotations=4`` reads all four (``MoDEstimator(..., rotations=R)`` turns by
 2πk/R from the canonical frame). Written by hand: no library computes a grid-free dominant

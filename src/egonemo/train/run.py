@@ -66,8 +66,8 @@ class RunConfig:
     """Start from the network weights of this checkpoint (a file that
     :meth:`egonemo.MoDEstimator.from_checkpoint` reads, or ``pretrained:NAME``) instead of a
     fresh initialisation: fine-tuning. Its network settings (``experiment.model``, precision
-    aside) must be the run's; the optimiser, the schedule and the step count start afresh.
-    Empty: train from scratch."""
+    and canonical frame aside) must be the run's; the optimiser, the schedule and the step
+    count start afresh. Empty: train from scratch."""
     max_epochs: int | None = None
     """Stop after this many epochs (default: the experiment's ``optim.epochs``)."""
     limit_scans: int | None = None

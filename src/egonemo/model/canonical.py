@@ -37,38 +37,31 @@ from torch import Tensor
 from egonemo.model.bev import BEVGrid
 from egonemo.model.occupancy import occupancy_image
 
+BAND_ABOVE_FLOOR_M = (0.3, 2.0)
+"""The height band whose points are walls (the occupancy input's default band). Fixed, not a
+setting: training and inference must find the same frame."""
+FLOOR_QUANTILE = 0.1
+"""The floor estimate's quantile (:func:`~egonemo.model.occupancy.estimate_floor_z`)."""
 _SOBEL_X = torch.tensor([[-1.0, 0.0, 1.0], [-2.0, 0.0, 2.0], [-1.0, 0.0, 1.0]])
 
 
-def wall_angle(
-    points: Tensor,
-    grid: BEVGrid,
-    band_above_floor_m: tuple[float, float] = (0.3, 2.0),
-    floor_quantile: float = 0.1,
-) -> float:
+def wall_angle(points: Tensor, grid: BEVGrid) -> float:
     """The dominant wall direction of a cloud ``(N, ≥3)`` in the base frame, radians in
     [−π/4, π/4) (directions are modulo a quarter turn); 0 for a cloud with no wall in the band."""
-    image = occupancy_image([points], grid, band_above_floor_m, floor_quantile).cpu()
+    image = occupancy_image([points], grid, BAND_ABOVE_FLOOR_M, FLOOR_QUANTILE).cpu()
     sobel = _SOBEL_X[None, None]
     gx = F.conv2d(image, sobel, padding=1)
     gy = F.conv2d(image, sobel.transpose(-1, -2), padding=1)
     theta = torch.atan2(gy, gx)
     weight = gx.square() + gy.square()
-    s, c = (
-        float((weight * torch.sin(4 * theta)).sum()),
-        float((weight * torch.cos(4 * theta)).sum()),
-    )
+    s = float((weight * torch.sin(4 * theta)).sum())
+    c = float((weight * torch.cos(4 * theta)).sum())
     if s == 0.0 and c == 0.0:
         return 0.0
     angle = math.atan2(s, c) / 4  # (−π/4, π/4]
     return angle - math.pi / 2 if angle >= math.pi / 4 else angle
 
 
-def canonical_turn(
-    points: Tensor,
-    grid: BEVGrid,
-    band_above_floor_m: tuple[float, float] = (0.3, 2.0),
-    floor_quantile: float = 0.1,
-) -> float:
+def canonical_turn(points: Tensor, grid: BEVGrid) -> float:
     """The turn (radians, counter-clockwise) that brings the cloud's walls to 45° to the grid."""
-    return math.pi / 4 - wall_angle(points, grid, band_above_floor_m, floor_quantile)
+    return math.pi / 4 - wall_angle(points, grid)

@@ -457,13 +457,8 @@ class MoDEstimator:
             bev = model.encode(clouds)  # (B, C, H, W)
             return [LidarMoDField(model, bev[i : i + 1], padding) for i in range(len(clouds))]
         # Each scan's turns: 2πk/R from its canonical frame (from its own frame if it has none).
-        angles = [
-            [
-                a + (canonical_turn(c, model.grid) if canonical else 0.0)
-                for a in rotation_angles(self.rotations)
-            ]
-            for c in clouds
-        ]
+        bases = [canonical_turn(c, model.grid) if canonical else 0.0 for c in clouds]
+        angles = [[base + a for a in rotation_angles(self.rotations)] for base in bases]
         turned = [
             rotate_cloud(c, a) for c, turns in zip(clouds, angles, strict=True) for a in turns
         ]

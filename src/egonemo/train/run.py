@@ -42,7 +42,7 @@ from egonemo.config import (
 )
 from egonemo.datasets import ensure_cache
 from egonemo.errors import EgonemoError
-from egonemo.model.presets import EgoNeMoConfig, preset
+from egonemo.model.presets import EgoNeMoConfig, ModelConfig, preset
 
 if TYPE_CHECKING:
     from egonemo.train.module import EgoNeMoModule
@@ -514,12 +514,14 @@ def load_initial_weights(module: EgoNeMoModule, spec: str) -> int:
     from egonemo.pretrained import resolve_checkpoint
 
     payload, config = load_checkpoint(resolve_checkpoint(spec))
-    # Neither the arithmetic nor the frame a scan is read in changes a weight.
-    theirs = config_to_dict(dataclasses.replace(config.model, precision="auto", canonical="none"))
-    ours = config_to_dict(
-        dataclasses.replace(module.config.model, precision="auto", canonical="none")
+
+    def weights_of(model: ModelConfig) -> dict[str, Any]:
+        # Neither the arithmetic nor the frame a scan is read in changes a weight.
+        return config_to_dict(dataclasses.replace(model, precision="auto", canonical="none"))
+
+    wrong = differing_keys(
+        weights_of(config.model), weights_of(module.config.model), prefix="experiment.model."
     )
-    wrong = differing_keys(theirs, ours, prefix="experiment.model.")
     if wrong:
         raise ConfigError(
             f"run.init_from={spec}: its network differs from the run's in "

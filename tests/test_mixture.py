@@ -252,7 +252,9 @@ def test_product_with_gaussian_matches_grid_multiplication(name: str) -> None:
     centre_s, centre_a, var_s, var_a = 1.1, 0.4, 0.15**2, 0.5**2
     # All three copies of the wrapped transition Gaussian: exact up to the winding truncation.
     post = mix.product_with_gaussian(centre_s, centre_a, var_s, var_a, centre_windings=(-1, 0, 1))
-    ds, da = 0.004, TWO_PI / 1440
+    # The grid only normalises the product: the rectangle rule of a smooth density is accurate
+    # far below the 1e-3 tolerance at 8 points per conditional std (the correlated case).
+    ds, da = 0.008, TWO_PI / 960
     s_grid = np.arange(-1.5, 4.0, ds)
     a_grid = np.arange(0.0, TWO_PI, da)
     S, A = np.meshgrid(s_grid, a_grid, indexing="ij")

@@ -127,7 +127,18 @@ class Primitives(NamedTuple):
 
     @staticmethod
     def concat(a: Primitives, b: Primitives) -> Primitives:
-        return Primitives(*(np.concatenate([x, y]) for x, y in zip(a, b, strict=True)))
+        return Primitives(
+            boxes=np.concatenate([a.boxes, b.boxes]),
+            cylinders=np.concatenate([a.cylinders, b.cylinders]),
+            box_owner=np.concatenate([a.box_owner, b.box_owner]),
+            cylinder_owner=np.concatenate([a.cylinder_owner, b.cylinder_owner]),
+            box_reflectivity=np.concatenate([a.box_reflectivity, b.box_reflectivity]),
+            cylinder_reflectivity=np.concatenate(
+                [a.cylinder_reflectivity, b.cylinder_reflectivity]
+            ),
+            box_return_prob=np.concatenate([a.box_return_prob, b.box_return_prob]),
+            cylinder_return_prob=np.concatenate([a.cylinder_return_prob, b.cylinder_return_prob]),
+        )
 
     @staticmethod
     def empty() -> Primitives:

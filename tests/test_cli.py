@@ -42,7 +42,7 @@ def test_print_config_and_bad_override(capsys: pytest.CaptureFixture[str]) -> No
     with pytest.raises(SystemExit):
         cli.main(["demo", "--quick", "--set", "seed=5", "--print-config"])
     out = capsys.readouterr().out
-    assert "# Seed of the world, the training and the stochastic baseline." in out
+    assert "# Seed of the world, the training and the stochastic baseline (not 0, the" in out
     assert "seed: 5" in out and "quick: true" in out
     assert cli.main(["demo", "--set", "sed=5"]) == 2
     assert "unknown key 'sed'" in capsys.readouterr().err

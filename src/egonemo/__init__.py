@@ -1,6 +1,6 @@
 """egonemo: maps of pedestrian dynamics from one egocentric 3D LiDAR scan (EgoNeMo).
 
-The public API is listed in ``__all__``; see the README for a tour. Names are imported on
+The public API is listed in ``__all__``; ``docs/usage.md`` is a tour. Names are imported on
 first use, so ``import egonemo`` (and ``egonemo --help``) stays fast while torch loads only
 when a model or a mixture is touched.
 """

@@ -27,10 +27,13 @@ import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from egonemo.config import config_hash, load_config, save_config
 from egonemo.errors import EgonemoError
+
+if TYPE_CHECKING:
+    from egonemo.sim.world import SimulateConfig
 
 
 @dataclass(frozen=True)
@@ -40,9 +43,11 @@ class DemoConfig:
     out: str = "demo_out"
     """Folder for the world, the cache, the runs and the report."""
     quick: bool = False
-    """A smaller world and shorter training (about 3 minutes instead of 8 on 2 cores)."""
-    seed: int = 0
-    """Seed of the world, the training and the stochastic baseline."""
+    """A smaller world and shorter training (about 3 minutes instead of 14 on 2 cores)."""
+    seed: int = 1
+    """Seed of the world, the training and the stochastic baseline (not 0, the packaged
+    models' training world, so that ``pretrained:egonemo-synth`` can be scored on the demo's
+    world)."""
     workers: int = 2
     """Processes for simulating and preprocessing."""
     epochs: int | None = None
@@ -133,12 +138,11 @@ def _write_if_changed(path: Path, cfg: Any) -> bool:
     return old != path.read_text()
 
 
-def simulate_world(cfg: DemoConfig, profile: DemoProfile, out: Path) -> tuple[Path, Any]:
-    """Stage 1: the synthetic world (reused when its config is unchanged)."""
-    from egonemo.sim.world import SimulateConfig, simulate_dataset
+def demo_world(cfg: DemoConfig, profile: DemoProfile, data: Path) -> SimulateConfig:
+    """The config of the demo's synthetic world, written to ``data``."""
+    from egonemo.sim.world import SimulateConfig
 
-    data = out / "data"
-    sim_cfg = load_config(
+    return load_config(
         SimulateConfig,
         overrides=[
             f"out={data}",
@@ -155,6 +159,14 @@ def simulate_world(cfg: DemoConfig, profile: DemoProfile, out: Path) -> tuple[Pa
             *([f"families=[{', '.join(QUICK_FAMILIES)}]"] if cfg.quick else []),
         ],
     )
+
+
+def simulate_world(cfg: DemoConfig, profile: DemoProfile, out: Path) -> tuple[Path, Any]:
+    """Stage 1: the synthetic world (reused when its config is unchanged)."""
+    from egonemo.sim.world import simulate_dataset
+
+    data = out / "data"
+    sim_cfg = demo_world(cfg, profile, data)
     changed = _write_if_changed(out / "configs" / "simulate.yaml", sim_cfg)
     done = data / ".egonemo-complete"
     if not changed and done.is_file() and done.read_text() == config_hash(sim_cfg):

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -90,7 +90,7 @@ class SplitScore(NamedTuple):
     num_moving: int = 0
     heading_std_aligned_deg: float = math.nan
     """Median over scans of each scan's median heading std at moving samples where the true
-    flow is aligned (issue 11's goal: ≤ 45°)."""
+    flow is aligned (the target for a model that learns direction: ≤ 45°)."""
     num_aligned: int = 0
 
 
@@ -446,6 +446,25 @@ class EvaluateConfig:
         rotation_angles(self.rotations)  # an integer >= 1, or ValueError
 
 
+def warn_if_trained_here(
+    model: str,
+    training_places: Sequence[str] | None,
+    cache: Path,
+    records_by_split: Mapping[str, Sequence[ScanRecord]],
+) -> None:
+    """Print the warning of :func:`egonemo.provenance.overlap_warning` when ``model`` is
+    scored at places it was trained on (the known-place split left out)."""
+    from egonemo.provenance import cache_world, overlap_warning, trained_places_scored
+
+    if not training_places:
+        return
+    sequences = {split: [r.sequence for r in recs] for split, recs in records_by_split.items()}
+    found = trained_places_scored(training_places, cache_world(cache), sequences)
+    message = overlap_warning(model, found)
+    if message is not None:
+        print(message)
+
+
 def method_name(checkpoint: Path) -> str:
     """``runs/ours/checkpoints/best.ckpt`` → ``ours``; ``model.pt`` → ``model``;
     ``pretrained:egonemo-synth`` → ``egonemo-synth``."""
@@ -517,6 +536,7 @@ def evaluate(cfg: EvaluateConfig, progress: bool = True) -> list[SplitScore]:
         estimator = MoDEstimator.from_checkpoint(
             resolve_checkpoint(ckpt), device=cfg.device, rotations=cfg.rotations
         )
+        warn_if_trained_here(name, estimator.training_places, cache, by_split)
 
         def field_of(rec: ScanRecord, est: MoDEstimator = estimator) -> MoDField:
             return est.estimate(np.asarray(rec.points))

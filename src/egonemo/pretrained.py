@@ -37,19 +37,19 @@ class PretrainedModel(NamedTuple):
 PRETRAINED: dict[str, PretrainedModel] = {
     "egonemo-synth": PretrainedModel(
         file="egonemo-synth.pt",
-        sha256="44dbf83159a98c3a6c29fb8b4798f2079669c22020693f984875ea4930aa4329",
+        sha256="3598758ab26c09feadc647e7720fb09e30aa766f0a8d588b3ded8c9a74a75b75",
         summary="CPU recipe, 14,020 steps on 320 synthetic places seen by 4 LiDAR rigs, then "
         "1,490 on 1,280 more read in a canonical frame (docs/pretrained.md)",
     ),
     "egonemo-synth-v1": PretrainedModel(
         file="egonemo-synth-v1.pt",
-        sha256="47677d394311716d0a68192382a1e62c12434916b302058d3e03695b6ba2fdf3",
+        sha256="b53038b335f8f53170c9b080f7bbc3a1240835ad140bd7ca770cafb2b704ad27",
         summary="the first stage of egonemo-synth: 14,020 steps on 320 places, scans read as "
         "recorded, as the paper reads them (docs/pretrained.md)",
     ),
     "egonemo-synth-edge": PretrainedModel(
         file="egonemo-synth-edge.pt",
-        sha256="d080d1af47e4aa869979310d31ed54c8e9290d4bed6e18c2fb215688280107c8",
+        sha256="7e438d5be56276bbd8edc3ea69c969aa5b88f493e479e4a429708a2c303d0d5c",
         summary="the edge network (configs/pretrained-edge.yaml), same data and recipe; "
         "for a few ms per scan on a CPU (docs/pretrained.md)",
     ),

@@ -30,7 +30,7 @@ from egonemo.field import MoDField, mixture_log_prob
 from egonemo.geometry import wrap_angle
 from egonemo.mixture import SWGMM, check_query_shapes
 
-#: Samples at or above this speed are "moving" (the issue's and the paper's walking people).
+#: Samples at or above this speed are "moving" (the walking people of the paper's figures).
 MOVING_MIN_SPEED_MPS = 0.3
 
 #: The standard deviation of a uniform heading on [0, 2π), for mixtures that stand in for it.
@@ -384,9 +384,9 @@ def heading_spread_deg(mixture: SWGMM) -> np.ndarray:
         return np.asarray(np.degrees(spread.double().cpu().numpy()), dtype=float)
 
 
-#: Where "the true flow is aligned" (issue 11's heading-std goal): a 1 m cell of the base frame
-#: with at least :data:`ALIGNED_MIN_SAMPLES` moving samples whose headings have a mean resultant
-#: length of at least :data:`ALIGNED_MIN_RESULTANT` (a circular std of about 38°).
+#: Where "the true flow is aligned" (for the heading-std target of ≤ 45°): a 1 m cell of the
+#: base frame with at least :data:`ALIGNED_MIN_SAMPLES` moving samples whose headings have a
+#: mean resultant length of at least :data:`ALIGNED_MIN_RESULTANT` (a circular std of about 38°).
 ALIGNED_CELL_M = 1.0
 ALIGNED_MIN_SAMPLES = 5
 ALIGNED_MIN_RESULTANT = 0.8

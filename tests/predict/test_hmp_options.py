@@ -1,4 +1,4 @@
-"""EgoNeMo-HMP's options beyond the paper's reading (issue 14): the observed speed, the
+"""EgoNeMo-HMP's options beyond the paper's reading: the observed speed, the
 stop-aware start, the map's own mode velocity, querying outside the map's support."""
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ def test_mean_vector_speed_keeps_a_jittering_stander_nearly_in_place(backend):
         drift[est] = np.linalg.norm(pred[:, 0, -1] - obs[:, -1], axis=-1)
         v = observed_velocity(torch.as_tensor(obs), DT, speed_estimate=est).speed_mps.numpy()
         np.testing.assert_allclose(drift[est], 12 * DT * v, rtol=1e-9)
-    assert drift["step_mean"].mean() > 0.4  # the issue's ~0.6 m
+    assert drift["step_mean"].mean() > 0.4  # about 0.6 m: step speeds add up the noise
     assert drift["mean_vector"].mean() < 0.2
 
 

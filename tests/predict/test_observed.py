@@ -78,7 +78,7 @@ def test_both_speed_estimates_agree_on_a_straight_walk():
 
 
 def test_mean_vector_speed_of_a_jittering_standing_person_is_small():
-    """The issue's figures: 3 cm noise gives ~0.16 m/s from step speeds, ~0.03 from the mean."""
+    """3 cm noise gives ~0.16 m/s from step speeds, ~0.03 from the mean velocity."""
     gen = torch.Generator().manual_seed(0)
     track = 0.03 * torch.randn(2000, 7, 2, generator=gen, dtype=torch.float64)
     step = observed_velocity(track, 1 / 3).speed_mps.mean().item()

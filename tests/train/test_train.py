@@ -216,6 +216,53 @@ def test_evaluate_scores_model_and_reference(dataset: Path, tmp_path: Path) -> N
         EvaluateConfig(rotations=0)
 
 
+def test_a_model_scored_at_its_training_places_is_warned_of(
+    dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from egonemo.evaluate import EvaluateConfig, evaluate
+    from egonemo.model.estimator import load_checkpoint, save_checkpoint
+    from egonemo.model.network import EgoNeMo
+
+    out = tmp_path / "run"
+    cfg = resolve_train_config(
+        "motion",
+        "points",
+        None,
+        [*TINY, f"run.data={dataset}", f"run.out={out}", "run.max_epochs=1", "run.val_sequences=0"],
+    )
+    last = train(cfg).last_checkpoint
+    # Recorded in the training checkpoint: the places of the train split (seq-t is a test place).
+    estimator = MoDEstimator.from_checkpoint(last)
+    assert estimator.training_places == ["jrdb/seq-a", "jrdb/seq-b", "jrdb/seq-c"]
+
+    def scored(checkpoint: Path) -> str:
+        capsys.readouterr()
+        evaluate(
+            EvaluateConfig(
+                checkpoints=(str(checkpoint),),
+                data=str(out / "cache"),
+                splits=("test_unknown",),
+                reference=False,
+                ceiling=False,
+                floor=False,
+            ),
+            progress=False,
+        )
+        return capsys.readouterr().out
+
+    assert "warning" not in scored(last)
+    # The same weights claiming the test place too (as a model trained on a wider world would).
+    payload, config = load_checkpoint(last)
+    model = EgoNeMo(config.model)
+    model.load_state_dict(payload["state_dict"])
+    wider = tmp_path / "wider.pt"
+    places = [*estimator.training_places, "jrdb/seq-t"]
+    save_checkpoint(wider, model, config, seed=0, step=1, training_places=places)
+    printed = scored(wider)
+    assert "warning: wider was trained at places that it is now scored on (jrdb;" in printed
+    assert "test_unknown: 1 place(s) (seq-t)" in printed
+
+
 def _record(
     xy: list[list[float]],
     speed: list[float],

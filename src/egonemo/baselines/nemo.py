@@ -15,7 +15,7 @@ What it changes:
 - the grid bounds are the training data's bounding box plus a margin, with cells of
   ``cell_m`` (NeMo-map hard-codes the ATC box and a 64 × 64 grid, ~2.2 m × 0.95 m cells);
 - the time branch is off by default, as for the EgoNeMo paper's known-location comparison
-  (issue 13; the paper's own model also leaves time out);
+  (the paper's own model also leaves time out);
 - the head and the NLL are the project's :class:`~egonemo.mixture.SWGMM`
   (:meth:`~egonemo.mixture.SWGMM.from_raw`): softplus mean speed instead of NeMo-map's ReLU
   (whose gradient dies at negative raw values), output biases from

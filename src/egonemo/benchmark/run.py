@@ -37,9 +37,10 @@ from egonemo.config import atomic_write_text, config_to_dict, save_config
 from egonemo.data.records import ScanRecord
 from egonemo.data.splits import SPLITS_FILE, UNKNOWN_PARTS
 from egonemo.errors import DataError, EgonemoError
-from egonemo.evaluate import CEILING, FLOOR, split_records
+from egonemo.evaluate import CEILING, FLOOR, split_records, warn_if_trained_here
 from egonemo.field import MoDField
 from egonemo.model.evaluation import NEMO_MAP_LOG_PROB_FLOOR
+from egonemo.provenance import read_training_places
 
 OURS, MOTION = "motion-gs-freq-pni", "motion"
 
@@ -301,6 +302,7 @@ def score_runs(ctx: Context, checkpoints: dict[RunSpec, Path]) -> list[Row]:
         lambda: scores.yardstick_rows(ctx.train, ctx.by_split, ctx.synthetic),
     )
     for spec, ckpt in checkpoints.items():
+        warn_if_trained_here(spec.name, read_training_places(ckpt), ctx.cache, ctx.by_split)
         labels = {
             "preset": spec.preset,
             "input": spec.input,

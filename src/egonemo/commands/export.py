@@ -36,12 +36,22 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser.add_argument(
         "--no-latency", action="store_true", help="skip timing onnxruntime against PyTorch"
     )
+    parser.add_argument(
+        "--training-world",
+        action="append",
+        metavar="SIMULATE_YAML",
+        help="with --format weights: record the training places of this synthetic world (an "
+        "`egonemo simulate` config; repeatable) in place of the checkpoint's own record, for a "
+        "checkpoint trained before training places were recorded (egonemo.provenance)",
+    )
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     if args.format == "weights":
-        return export_weights(args.checkpoint, args.out)
+        return export_weights(args.checkpoint, args.out, args.training_world)
+    if args.training_world:
+        raise EgonemoError("--training-world goes with --format weights")
     try:
         import onnx  # noqa: F401
         import onnxruntime  # type: ignore[import-untyped]  # noqa: F401
@@ -86,15 +96,21 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def export_weights(checkpoint_arg: str, out: str) -> int:
-    """The slim checkpoint of ``checkpoint_arg`` (a training run's, too) at ``out``."""
+def export_weights(checkpoint_arg: str, out: str, training_worlds: list[str] | None = None) -> int:
+    """The slim checkpoint of ``checkpoint_arg`` (a training run's, too) at ``out``; with
+    ``training_worlds`` (``egonemo simulate`` configs), their training places are recorded."""
     from pathlib import Path
 
     from egonemo.model.estimator import load_checkpoint, save_checkpoint
     from egonemo.model.network import EgoNeMo
     from egonemo.pretrained import resolve_checkpoint, sha256_of
+    from egonemo.provenance import checkpoint_training_places, world_training_places
 
-    payload, config = load_checkpoint(resolve_checkpoint(checkpoint_arg))
+    source = resolve_checkpoint(checkpoint_arg)
+    payload, config = load_checkpoint(source)
+    places = checkpoint_training_places(payload, str(source))
+    if training_worlds:
+        places = sorted({key for world in training_worlds for key in world_training_places(world)})
     model = EgoNeMo(config.model)
     model.load_state_dict(payload["state_dict"], strict=True)  # read once, not twice
     target = Path(out)
@@ -105,7 +121,12 @@ def export_weights(checkpoint_arg: str, out: str) -> int:
         seed=payload["seed"],
         step=payload["step"],
         data_manifest_hash=payload.get("data_manifest_hash"),
+        training_places=places,
     )
     size_mb = target.stat().st_size / 1e6
     print(f"wrote {target} ({size_mb:.2f} MB, step {payload['step']}): sha256 {sha256_of(target)}")
+    if places is None:
+        print("note: it records no training places (give --training-world to add them)")
+    else:
+        print(f"it records {len(places)} training places (egonemo.provenance)")
     return 0

@@ -9,7 +9,8 @@ tensors and plain data)::
 
     format: "egonemo-checkpoint", format_version: 1, egonemo_version: str,
     state_dict: the EgoNeMo weights, config: config_to_dict(EgoNeMoConfig),
-    config_hash: str, seed: int, step: int, data_manifest_hash: str | None
+    config_hash: str, seed: int, step: int, data_manifest_hash: str | None,
+    training_places: list[str] | None (``WORLD/PLACE`` keys, :mod:`egonemo.provenance`)
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ from egonemo.model.ensemble import RotationEnsembleField, rotate_cloud, rotation
 from egonemo.model.inference import optimize_for_inference
 from egonemo.model.network import EgoNeMo
 from egonemo.model.presets import EgoNeMoConfig
+from egonemo.provenance import checkpoint_training_places
 
 CHECKPOINT_FORMAT = "egonemo-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -56,8 +58,13 @@ def save_checkpoint(
     seed: int,
     step: int,
     data_manifest_hash: str | None = None,
+    training_places: Sequence[str] | None = None,
 ) -> None:
-    """Write a self-describing checkpoint atomically (a reader never sees half a file)."""
+    """Write a self-describing checkpoint atomically (a reader never sees half a file).
+
+    ``training_places``: the ``WORLD/PLACE`` keys of the places the weights were trained on
+    (:mod:`egonemo.provenance`), or None where they are not known.
+    """
     from egonemo import __version__
 
     payload = {
@@ -70,6 +77,7 @@ def save_checkpoint(
         "seed": int(seed),
         "step": int(step),
         "data_manifest_hash": data_manifest_hash,
+        "training_places": None if training_places is None else sorted(training_places),
     }
     buffer = io.BytesIO()
     torch.save(payload, buffer)
@@ -125,6 +133,7 @@ def _from_lightning(ckpt: dict[str, Any]) -> dict[str, Any]:
         "seed": meta["seed"],
         "step": ckpt.get("global_step", 0),
         "data_manifest_hash": meta.get("data_manifest_hash"),
+        "training_places": meta.get("training_places"),
     }
 
 
@@ -390,6 +399,9 @@ class MoDEstimator:
         self.device = device
         self.inference_model = optimize_for_inference(self.model) if optimize else self.model
         """What :meth:`estimate` runs: ``model`` itself, or its inference form."""
+        self.training_places: list[str] | None = None
+        """The ``WORLD/PLACE`` keys of the places the checkpoint was trained on
+        (:mod:`egonemo.provenance`); None where it does not record them."""
 
     @classmethod
     def from_model(
@@ -422,7 +434,9 @@ class MoDEstimator:
             raise CheckpointError(
                 f"checkpoint {path}: the weights do not fit the model its config describes: {err}"
             ) from err
-        return cls(model, config, resolve_device(device), optimize, rotations)
+        estimator = cls(model, config, resolve_device(device), optimize, rotations)
+        estimator.training_places = checkpoint_training_places(payload, str(path))
+        return estimator
 
     @classmethod
     def pretrained(

@@ -122,8 +122,10 @@ class SimulateConfig:
     """Recordings per place (new crowd, robot and noise each time)."""
     duration_s: float = 60.0
     """Length of every sequence."""
-    seed: int = 0
-    """Master seed; the same seed writes byte-identical files."""
+    seed: int = 1
+    """Master seed; the same seed writes byte-identical files. Seed 0 is the packaged models'
+    training world (configs/pretrained-world.yaml), which no default uses; a checkpoint scored
+    at its own training places says so (:mod:`egonemo.provenance`)."""
     workers: int = 1
     """Sequences simulated in parallel processes."""
     frame_rate_hz: float = 15.0

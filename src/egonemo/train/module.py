@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from functools import partial
 from typing import Any
 
@@ -56,12 +57,18 @@ class EgoNeMoModule(pl.LightningModule):
     """Trains an :class:`EgoNeMo` with the losses of its preset."""
 
     def __init__(
-        self, config: EgoNeMoConfig, seed: int = 0, data_manifest_hash: str | None = None
+        self,
+        config: EgoNeMoConfig,
+        seed: int = 0,
+        data_manifest_hash: str | None = None,
+        training_places: Sequence[str] | None = None,
     ) -> None:
         super().__init__()
         self.config = config
         self.seed = seed
         self.data_manifest_hash = data_manifest_hash
+        # The places of the training split (egonemo.provenance), so that scoring at them warns.
+        self.training_places = None if training_places is None else sorted(training_places)
         self.model = EgoNeMo(config.model)
         self._moving_sum, self._moving_scans = 0.0, 0
         # Lightning writes these into hparams.yaml and every checkpoint.
@@ -162,6 +169,7 @@ class EgoNeMoModule(pl.LightningModule):
             "config": config_to_dict(self.config),
             "seed": self.seed,
             "data_manifest_hash": self.data_manifest_hash,
+            "training_places": self.training_places,
         }
 
     @classmethod

@@ -43,6 +43,7 @@ from egonemo.config import (
 from egonemo.datasets import ensure_cache
 from egonemo.errors import EgonemoError
 from egonemo.model.presets import EgoNeMoConfig, ModelConfig, preset
+from egonemo.provenance import cache_world, place_keys
 
 if TYPE_CHECKING:
     from egonemo.train.module import EgoNeMoModule
@@ -464,7 +465,14 @@ def train(cfg: TrainConfig, resume: bool = False) -> RunResult:
         workers=cfg.run.workers,
     )
     pl.seed_everything(exp.seed, workers=True, verbose=False)
-    module = EgoNeMoModule(exp, seed=exp.seed, data_manifest_hash=loaders.manifest_hash)
+    module = EgoNeMoModule(
+        exp,
+        seed=exp.seed,
+        data_manifest_hash=loaders.manifest_hash,
+        training_places=place_keys(
+            cache_world(cache), [*loaders.train_sequences, *loaders.val_sequences]
+        ),
+    )
     start = find_resume_point(ckpt_dir, module, loaders.manifest_hash) if resume else None
     init_step = None
     if cfg.run.init_from and start is None:

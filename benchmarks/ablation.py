@@ -6,7 +6,7 @@
         [--inputs points occupancy]
 
 Every run trains with the demo's network and recipe (``egonemo.demo.DEMO_MODEL``, the same
-network the README's demo trains) plus ``--set`` overrides; the presets listed in
+network ``egonemo demo`` trains) plus ``--set`` overrides; the presets listed in
 ``--all-seeds-for`` (with ``points`` input) run every seed of ``--seeds``, the others the first
 seed only. Runs are resumable: a run whose folder holds ``best.ckpt`` and the same resolved
 config is reused, so a killed table continues where it stopped. Then every checkpoint is

@@ -1,4 +1,4 @@
-"""Which EgoNeMo-HMP settings predict best, on held-out locations (issue 14, point 2).
+"""Which EgoNeMo-HMP settings predict best, on held-out locations.
 
 Every variant is EgoNeMo-HMP on the same maps (one trained checkpoint's estimate of each scan,
 computed once and shared) and the same windows, with one group of :class:`HMPConfig` settings

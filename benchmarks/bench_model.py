@@ -284,7 +284,7 @@ def main() -> None:
             fast = MoDEstimator.from_model(model, cfg, "cpu")
             flops, _ = flops_of(lambda: full_query(fast, points, xy, True))  # noqa: B023
             floor_ms = flops / gflops / 1e6
-            # Eager and optimised alternate in rounds: this VM's speed drifts by tens of
+            # Eager and optimised alternate in rounds: a shared VM's speed drifts by tens of
             # per cent over minutes, and a ratio is only fair within one stretch of time.
             eager_t: list[float] = []
             fast_t: list[float] = []

@@ -84,8 +84,8 @@ def scene(num_ped: int = 50, t_obs: int = 7, dt_s: float = 0.333, seed: int = 0)
 def median_ms(fn: Callable[[], object], runs: int, warmup: int = 20) -> float:
     """Median CPU time of this thread per call, ms.
 
-    CPU time rather than wall time: the 2 cores of the development machine are shared, and
-    time spent descheduled is not the code's. (``--wall`` switches to wall-clock time.)
+    CPU time rather than wall time: on a machine whose cores are shared with other jobs, time
+    spent descheduled is not the code's. (``--wall`` switches to wall-clock time.)
     """
     for _ in range(warmup):
         fn()

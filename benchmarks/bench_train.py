@@ -18,7 +18,7 @@ the training runs: ``experiment.model.motion_head.heading_aux_bins=8`` and
   with ``model.backbone.output_stride=2``; ``precision: auto``, i.e. bfloat16 where the CPU
   multiplies it natively); ``demo-fp32`` and ``demo-bf16`` the same in float32 and in bfloat16
   whatever the CPU; ``demo-full`` is ``demo-fp32`` at the full 0.2 m resolution
-  (``output_stride=1``, the demo's network until session 6);
+  (``output_stride=1``, the demo's network until commit cd53ce7);
 * ``demo-v1``: the demo's earlier network (3 blocks 32-64-64 of 2 convs, 32 up channels, full
   resolution), float32.
 
@@ -80,7 +80,7 @@ HEADING_AUX = (
 DEMO_FP32 = (*DEMO_MODEL, "experiment.model.precision=float32")
 DEMO_BF16 = (*DEMO_MODEL, "experiment.model.precision=bfloat16")
 
-#: The demo's network at the full 0.2 m resolution (the demo's until session 6), float32.
+#: The demo's network at the full 0.2 m resolution (the demo's until commit cd53ce7), float32.
 DEMO_FULL = (*DEMO_FP32, "experiment.model.backbone.output_stride=1")
 
 #: The demo's earlier network: 3 blocks of 2 convs (32-64-64, 32 up channels), float32.

@@ -129,7 +129,7 @@ def main() -> None:
         f"Held-out families (cafe, doorway) of an unseen-seed world (seed {SEED}); "
         f"checkpoint `{args.checkpoint}`, {args.rotations} test-time rotation(s); "
         "moving = speed ≥ 0.3 m/s; below floor = floor − "
-        "moving NLL (the learning issue's bar: ≥ 0.5 nat, gap ≥ 50 %).",
+        "moving NLL (the target: ≥ 0.5 nat, gap ≥ 50 %).",
         "",
         "| sensor set-up | NLL | 20° NLL | moving NLL | floor | ceiling | below floor | gap "
         "closed | heading std | aligned | scans / moving samples |",

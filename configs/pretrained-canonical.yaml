@@ -3,8 +3,7 @@
 # fine-tuned for one epoch, at a fifth of its learning rate, on a world of 1,280 new places, with
 # every scan read in its canonical frame (walls at 45° to the pillar grid, a random quarter turn
 # on top; model.canonical, docs/model.md "A canonical frame"):
-#   egonemo simulate --config configs/pretrained-world.yaml --locations 1280 \
-#       --sequences-per-location 1 --out data/world-1280 --workers 2
+#   egonemo simulate --config configs/pretrained-world-1280.yaml --out data/world-1280 --workers 2
 #   egonemo preprocess --data data/world-1280 --out data/cache-1280 --workers 2
 #   egonemo train --config configs/pretrained-canonical.yaml --data data/cache-1280 \
 #       --out runs/pretrained-canonical

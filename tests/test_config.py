@@ -118,3 +118,27 @@ def test_field_docs_are_read_from_the_source() -> None:
         "out": "Output folder.",
         "optim": "Optimiser.",
     }
+
+
+def test_a_packaged_config_is_found_by_name(tmp_path: Path) -> None:
+    from egonemo.config import config_path, packaged_configs
+    from egonemo.train.run import TrainConfig
+
+    names = packaged_configs()
+    assert {"cpu-recipe", "pretrained", "pretrained-canonical", "pretrained-world"} <= set(names)
+    packaged = config_path("pretrained-canonical")
+    assert packaged.name == "pretrained-canonical.yaml" and packaged.parent.name == "configs"
+    assert config_path("pretrained-canonical.yaml") == packaged
+    # The repository's configs/ is the packaged folder itself.
+    repo = Path(__file__).parents[1] / "configs" / "pretrained-canonical.yaml"
+    assert repo.read_bytes() == packaged.read_bytes()
+    cfg = load_config(TrainConfig, "pretrained-canonical")
+    assert cfg.run.init_from == "pretrained:egonemo-synth-v1"
+    # A file of that name in the working folder wins over the packaged one; a path is a path.
+    local = tmp_path / "cpu-recipe.yaml"
+    local.write_text("run:\n  max_epochs: 3\n")
+    assert config_path(local) == local
+    with pytest.raises(ConfigError, match=r"config nonesuch: no such file, nor a packaged config"):
+        config_path("nonesuch")
+    with pytest.raises(ConfigError, match="cannot read config file"):
+        load_config(TrainConfig, tmp_path / "missing" / "x.yaml")

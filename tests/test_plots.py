@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import stat
 from pathlib import Path
 
 import matplotlib
@@ -11,7 +12,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
+from matplotlib.axes import Axes
+from matplotlib.collections import PathCollection
 from matplotlib.figure import Figure
+from matplotlib.quiver import Quiver
 
 from egonemo import plots
 from egonemo.mixture import SWGMM
@@ -156,3 +160,302 @@ def test_bev_maps_are_aligned_with_the_crop(fn) -> None:  # type: ignore[no-unty
     fn(ax, np.ones((100, 100)))
     assert ax.images[0].get_extent() == [-10.0, 10.0, -10.0, 10.0]
     plt.close(fig)
+
+
+def _quiver(ax: Axes) -> Quiver:
+    return next(c for c in ax.collections if isinstance(c, Quiver))
+
+
+def _split_frequency() -> np.ndarray:
+    """A (100, 100) score map over the crop: 0.5 for x < 0, 0.8 for x >= 0, 0 for y >= 2."""
+    freq = np.zeros((100, 100))
+    freq[:, :50] = 0.5  # ix < 50: x < 0
+    freq[:, 50:] = 0.8
+    freq[60:, :] = 0.0  # iy >= 60: y >= 2
+    return freq
+
+
+def test_motion_map_opacity_is_weight_times_frequency() -> None:
+    fig, ax = plt.subplots()
+    plots.plot_motion_map(
+        ax, SplitField(), extent=(-5, 5, -5, 5), cell_m=1.0, frequency=_split_frequency()
+    )
+    quiver = _quiver(ax)
+    xy, v, alpha = quiver.get_offsets(), np.asarray(quiver.V), quiver.get_facecolors()[:, 3]
+    # Rows y = -3.5 … 1.5 of the band |y| < 4 (y = 2.5, 3.5 score 0): 10 x 6 cells x 2 modes.
+    assert len(xy) == 10 * 6 * 2
+    assert np.all(xy[:, 1] < 2.0)
+    main = np.abs(v) < 1e-9  # the 0.7-weight east/west modes; the others are the 0.3 north
+    left = xy[:, 0] < 0
+    np.testing.assert_allclose(alpha[main & left], 0.7 * 0.5)
+    np.testing.assert_allclose(alpha[main & ~left], 0.7 * 0.8)
+    np.testing.assert_allclose(alpha[~main & left], 0.3 * 0.5)
+    np.testing.assert_allclose(alpha[~main & ~left], 0.3 * 0.8)
+    caption = " ".join(t.get_text() for t in ax.texts)
+    assert "opacity = mode weight × frequency score" in caption
+    plt.close(fig)
+
+
+@pytest.mark.parametrize(
+    ("score", "drawn"),
+    [(plots.MIN_FREQUENCY, True), (0.99 * plots.MIN_FREQUENCY, False), (0.0, False)],
+    ids=["at-threshold", "just-below", "zero"],
+)
+def test_no_arrow_where_frequency_is_below_the_threshold(score: float, drawn: bool) -> None:
+    freq = np.ones((100, 100))
+    freq[:, 50:] = score  # x >= 0
+    arrows = plots.motion_map_arrows(SplitField(), (-5, 5, -5, 5), 1.0, frequency=freq)
+    assert np.all(arrows.xy[:, 0] < 0) != drawn
+    assert len(arrows.xy) == (10 if drawn else 5) * 8 * 2
+    np.testing.assert_allclose(
+        arrows.alpha, arrows.weight * np.where(arrows.xy[:, 0] < 0, 1, score)
+    )
+
+
+def test_without_a_frequency_head_unseen_cells_stay_empty() -> None:
+    visible = np.zeros((100, 100), dtype=bool)
+    visible[:, :50] = True  # the scan saw x < 0 only
+    fig, ax = plt.subplots()
+    plots.plot_motion_map(ax, SplitField(), extent=(-5, 5, -5, 5), cell_m=1.0, visible=visible)
+    quiver = _quiver(ax)
+    assert len(quiver.get_offsets()) == 5 * 8 * 2 and np.all(quiver.get_offsets()[:, 0] < 0)
+    np.testing.assert_allclose(sorted(set(quiver.get_facecolors()[:, 3])), [0.3, 0.7])
+    assert "no arrow where the scan saw nothing" in " ".join(t.get_text() for t in ax.texts)
+    plt.close(fig)
+
+
+def test_grid_values_at_reads_the_cell_of_each_position() -> None:
+    grid = np.arange(100 * 100, dtype=float).reshape(100, 100)  # value = 100 iy + ix
+    xy = [[-9.95, -9.95], [0.0, 0.0], [0.19, -0.01], [9.99, 9.99], [10.0, 0.0], [-10.01, 0.0]]
+    np.testing.assert_array_equal(
+        plots.grid_values_at(grid, xy), [0, 50 * 100 + 50, 49 * 100 + 50, 9999, 0, 0]
+    )
+
+
+def _corridor_scan(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A floor at z = -0.7 (4000 points) and two walls y = ±2 at z in [0, 1] (3000 points)."""
+    floor = np.column_stack([rng.uniform(-9, 9, (4000, 2)), np.full(4000, -0.7)])
+    x = rng.uniform(-9, 9, 3000)
+    walls = np.column_stack([x, np.where(rng.random(3000) < 0.5, -2.0, 2.0), rng.random(3000)])
+    return floor, walls
+
+
+def test_motion_map_draws_the_walls_of_the_scan_under_the_arrows() -> None:
+    rng = np.random.default_rng(0)
+    floor, walls = _corridor_scan(rng)
+    beyond = np.array([[15.0, 0.0, 0.5]])  # outside the crop
+    points = np.concatenate([floor, walls, beyond])[rng.permutation(7001)]
+    fig, ax = plt.subplots()
+    plots.plot_motion_map(ax, SplitField(), points=points, max_points=1000)
+    scan = next(c for c in ax.collections if isinstance(c, PathCollection))
+    drawn = scan.get_offsets()
+    assert len(drawn) == 1000  # subsampled from the 3000 wall points
+    assert len(np.unique(drawn, axis=0)) == 1000
+    np.testing.assert_array_equal(np.abs(drawn[:, 1]), 2.0)  # walls only: no floor, no beyond
+    assert {tuple(p) for p in drawn} <= {tuple(p) for p in walls[:, :2]}
+    assert scan.get_zorder() < _quiver(ax).get_zorder()
+    assert "grey: scan points" in " ".join(t.get_text() for t in ax.texts)
+    plt.close(fig)
+
+
+def test_scan_points_to_draw_keep_the_band_above_the_floor() -> None:
+    floor = np.column_stack([np.linspace(-5, 5, 50), np.zeros(50), np.full(50, -0.7)])
+    others = np.array([[1.0, 1.0, -0.5], [2.0, 2.0, 0.5], [3.0, 3.0, 1.29], [4.0, 4.0, 1.5]])
+    drawn = plots.scan_points_to_draw(np.concatenate([floor, others]))
+    # floor -0.7: heights 0.2 (no), 1.2 (yes), 1.99 (yes), 2.2 (no)
+    np.testing.assert_array_equal(drawn, [[2.0, 2.0], [3.0, 3.0]])
+    assert len(plots.scan_points_to_draw(np.concatenate([floor, others]), max_points=1)) == 1
+    assert len(plots.scan_points_to_draw(floor, band_above_floor_m=None)) == 50
+
+
+def test_plot_config_defaults_are_the_plots_constants() -> None:
+    from egonemo.commands.plot import PlotConfig
+
+    assert PlotConfig().min_frequency == plots.MIN_FREQUENCY
+    assert PlotConfig().max_scan_points == plots.MAX_SCAN_POINTS
+
+
+# --- egonemo plot on the command line ---------------------------------------------------------
+
+
+def save_tiny_checkpoint(path: Path, preset_name: str = "motion-gs-freq-pni") -> Path:
+    """A tiny untrained EgoNeMo of a preset saved as a checkpoint (as tests/model/conftest)."""
+    import dataclasses
+
+    import torch
+
+    from egonemo.model.estimator import save_checkpoint
+    from egonemo.model.network import EgoNeMo
+    from egonemo.model.presets import (
+        BackboneConfig,
+        FrequencyHeadConfig,
+        MotionHeadConfig,
+        OccupancyConfig,
+        PillarConfig,
+        preset,
+    )
+
+    torch.manual_seed(0)
+    cfg = preset(preset_name)
+    model = dataclasses.replace(
+        cfg.model,
+        pillars=PillarConfig(channels=8, bn_momentum=0.1),
+        occupancy=OccupancyConfig(stem_channels=(8,)),
+        backbone=BackboneConfig(
+            block_channels=(8, 8, 8), block_layers=(1, 1, 1), up_channels=8, out_channels=8
+        ),
+        motion_head=MotionHeadConfig(hidden=(16, 16)),
+        frequency_head=None
+        if cfg.model.frequency_head is None
+        else FrequencyHeadConfig(channels=(8, 8, 8)),
+    )
+    cfg = dataclasses.replace(cfg, model=model)
+    save_checkpoint(path, EgoNeMo(cfg.model), cfg, seed=0, step=0)
+    return path
+
+
+@pytest.fixture
+def tiny_checkpoint(tmp_path: Path) -> Path:
+    """A tiny untrained EgoNeMo with a frequency head."""
+    return save_tiny_checkpoint(tmp_path / "tiny.pt")
+
+
+@pytest.fixture
+def keep_figures(monkeypatch: pytest.MonkeyPatch) -> list[Figure]:
+    """The figures ``egonemo plot`` saves, kept open for the test to inspect."""
+    from egonemo.commands import plot as plot_command
+
+    figures: list[Figure] = []
+    real_save = plot_command._save
+
+    def keep(fig: Figure, out: Path, fmt: str, dpi: int) -> None:
+        figures.append(fig)
+        real_save(fig, out, fmt, dpi)
+
+    monkeypatch.setattr(plot_command, "_save", keep)
+    return figures
+
+
+@pytest.fixture
+def scan_file(tmp_path: Path) -> Path:
+    floor, walls = _corridor_scan(np.random.default_rng(1))
+    path = tmp_path / "scan.npy"
+    np.save(path, np.concatenate([floor, walls]))
+    return path
+
+
+def test_cli_motion_map_takes_set_and_draws_weight_times_frequency(
+    tiny_checkpoint: Path,
+    scan_file: Path,
+    tmp_path: Path,
+    keep_figures: list[Figure],
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from egonemo.cli import main
+    from egonemo.model.estimator import MoDEstimator
+
+    out = tmp_path / "map.png"
+    args = ["plot", "motion-map", "--checkpoint", str(tiny_checkpoint), "--scan", str(scan_file)]
+    assert main([*args, "--set", "cell_m=2", "--device", "cpu", "--out", str(out)]) == 0
+    assert "cell_m: 2.0" in capsys.readouterr().out
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    ax = keep_figures[0].axes[0]
+    quiver = _quiver(ax)
+    xy, alpha = np.asarray(quiver.get_offsets()), quiver.get_facecolors()[:, 3]
+    assert len(xy) > 0
+    np.testing.assert_allclose(np.mod(xy + 1.0, 2.0), 0.0, atol=1e-9)  # 2 m cell centres
+    # Each arrow's opacity is one of its cell's weights times the cell's frequency score.
+    field = MoDEstimator.from_checkpoint(tiny_checkpoint, device="cpu").estimate(np.load(scan_file))
+    score = plots.grid_values_at(field.frequency_map().numpy(), xy)
+    weights = field.query(xy).to_numpy().weights  # (A, K)
+    ratio = alpha / score
+    assert np.all(np.abs(weights - ratio[:, None]).min(axis=1) < 1e-5)
+    assert any(isinstance(c, PathCollection) for c in ax.collections)  # the scan
+
+
+def test_cli_motion_map_without_a_frequency_head_draws_only_what_the_scan_saw(
+    tmp_path: Path, keep_figures: list[Figure]
+) -> None:
+    from egonemo.cli import main
+    from egonemo.data.visibility import visibility_mask
+    from egonemo.model.estimator import MoDEstimator
+
+    checkpoint = save_tiny_checkpoint(tmp_path / "motion.pt", "motion")
+    floor, walls = _corridor_scan(np.random.default_rng(2))
+    scan = np.concatenate([floor, walls])
+    scan = scan[scan[:, 0] < 0]  # the sensor saw only behind it
+    np.save(tmp_path / "half.npy", scan)
+    args = ["plot", "motion-map", "--checkpoint", str(checkpoint), "--device", "cpu"]
+    out = tmp_path / "m.svg"
+    assert main([*args, "--scan", str(tmp_path / "half.npy"), "--out", str(out)]) == 0
+    ax = keep_figures[0].axes[0]
+    quiver = _quiver(ax)
+    xy = np.asarray(quiver.get_offsets())
+    assert len(xy) > 0 and np.all(xy[:, 0] < 0)
+    assert np.all(plots.grid_values_at(visibility_mask(scan), xy) == 1.0)
+    field = MoDEstimator.from_checkpoint(checkpoint, device="cpu").estimate(scan)
+    weights = field.query(xy).to_numpy().weights  # (A, K); opacity = one of them
+    assert np.all(np.abs(weights - quiver.get_facecolors()[:, 3, None]).min(axis=1) < 1e-5)
+    assert "no arrow where the scan saw nothing" in " ".join(t.get_text() for t in ax.texts)
+    assert out.read_text().lstrip().startswith("<?xml")
+
+
+def test_cli_plot_print_config_and_unknown_key(
+    scan_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from egonemo.cli import main
+
+    with pytest.raises(SystemExit) as done:
+        main(["plot", "lidar", "--scan", str(scan_file), "--set", "dpi=80", "--print-config"])
+    assert done.value.code == 0
+    printed = capsys.readouterr().out
+    assert "dpi: 80" in printed and "# Frequency score below which" in printed
+    assert main(["plot", "lidar", "--scan", str(scan_file), "--set", "cel_m=2"]) == 2
+    assert "unknown key 'cel_m'" in capsys.readouterr().err
+
+
+def _plot_args(kind: str, scan: Path, missing: Path) -> list[str]:
+    """Arguments of ``egonemo plot KIND`` whose inputs (but ``scan``) do not exist: an output
+    error must come before anything is read."""
+    m = str(missing)
+    return {
+        "motion-map": ["motion-map", "--checkpoint", m, "--scan", str(scan)],
+        "lidar": ["lidar", "--scan", str(scan)],
+        "scene": ["scene", m, "seq"],
+        "training": ["training", m],
+        "predictions": ["predictions", "--checkpoint", m, "--data", m, "--seq", "seq"],
+    }[kind]
+
+
+PLOT_KINDS = ["motion-map", "lidar", "scene", "training", "predictions"]
+
+
+@pytest.mark.parametrize("kind", PLOT_KINDS)
+def test_cli_plot_refuses_an_unknown_suffix_before_any_work(
+    kind: str, scan_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from egonemo.cli import main
+
+    out = tmp_path / "new" / "map.xyz"
+    args = ["plot", *_plot_args(kind, scan_file, tmp_path / "missing"), "--out", str(out)]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("egonemo plot: error: ") and "suffix .xyz" in err
+    assert ".png, .pdf, .svg" in err and len(err.strip().splitlines()) == 1
+    assert not out.parent.exists()
+
+
+@pytest.mark.parametrize("kind", PLOT_KINDS)
+def test_cli_plot_never_replaces_a_read_only_file(
+    kind: str, scan_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from egonemo.cli import main
+
+    out = tmp_path / "map.png"
+    out.write_bytes(b"precious")
+    out.chmod(0o444)
+    args = ["plot", *_plot_args(kind, scan_file, tmp_path / "missing"), "--out", str(out)]
+    assert main(args) == 2
+    assert "read-only" in capsys.readouterr().err
+    assert out.read_bytes() == b"precious" and stat.S_IMODE(out.stat().st_mode) == 0o444
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".map.png")] == []

@@ -17,8 +17,10 @@ from egonemo.errors import DataError, EgonemoError
 if TYPE_CHECKING:
     from egonemo.data.cliff import load_cliff_map
     from egonemo.data.jrdb import load_sequence
+    from egonemo.data.scan_checks import ScanFrameWarning
     from egonemo.data.sit import load_sit_sequence
     from egonemo.data.trajectories import load_trajectory_csv
+    from egonemo.data.user_scan import read_scan
     from egonemo.field import MoDField
     from egonemo.mixture import SWGMM, Modes
     from egonemo.model.estimator import MoDEstimator
@@ -39,6 +41,8 @@ _LAZY = {
     "load_sequence": "egonemo.data.jrdb",
     "load_sit_sequence": "egonemo.data.sit",
     "load_trajectory_csv": "egonemo.data.trajectories",
+    "read_scan": "egonemo.data.user_scan",
+    "ScanFrameWarning": "egonemo.data.scan_checks",
     "predict_trajectories": "egonemo.predict",
     "cliff_lhmp": "egonemo.predict.baselines",
     "constant_velocity": "egonemo.predict.baselines",
@@ -52,6 +56,7 @@ __all__ = [
     "MoDEstimator",
     "MoDField",
     "Modes",
+    "ScanFrameWarning",
     "__version__",
     "cliff_lhmp",
     "constant_velocity",
@@ -61,6 +66,7 @@ __all__ = [
     "load_sit_sequence",
     "load_trajectory_csv",
     "predict_trajectories",
+    "read_scan",
 ]
 
 

@@ -17,6 +17,7 @@ import hashlib
 import inspect
 import math
 import os
+import stat
 import tempfile
 import textwrap
 import typing
@@ -39,6 +40,39 @@ class ConfigError(EgonemoError, ValueError):
 # --------------------------------------------------------------------------- loading
 
 
+PACKAGED_CONFIGS = "resources/configs"
+"""Where the configs that ship with the package live (the repository's ``configs/``)."""
+
+
+def packaged_configs() -> list[str]:
+    """The names of the configs that ship with the package (``egonemo train --config NAME``)."""
+    from importlib import resources
+
+    folder = resources.files("egonemo") / PACKAGED_CONFIGS
+    return sorted(
+        p.name.removesuffix(".yaml") for p in folder.iterdir() if p.name.endswith(".yaml")
+    )
+
+
+def config_path(path: str | os.PathLike[str]) -> Path:
+    """A config file: ``path`` itself when it exists, else, for a bare name (``pretrained`` or
+    ``pretrained.yaml``), the config of that name that ships with the package; raises
+    :class:`ConfigError` for a name that is neither."""
+    source = Path(path)
+    if source.exists() or len(source.parts) != 1:
+        return source
+    from importlib import resources
+
+    name = source.name if source.suffix in (".yaml", ".yml") else f"{source.name}.yaml"
+    packaged = Path(str(resources.files("egonemo") / PACKAGED_CONFIGS / name))
+    if packaged.is_file():
+        return packaged
+    raise ConfigError(
+        f"config {source}: no such file, nor a packaged config of that name (packaged: "
+        f"{', '.join(packaged_configs())})"
+    )
+
+
 def load_config(
     cls: type[T],
     path: str | os.PathLike[str] | None = None,
@@ -54,7 +88,7 @@ def load_config(
     """
     data = config_to_dict(cls() if base is None else base)
     if path is not None:
-        source = Path(path)
+        source = config_path(path)
         try:
             loaded = yaml.safe_load(source.read_text())
         except OSError as err:
@@ -228,11 +262,16 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write bytes to ``path`` through a temporary file and a rename in the same folder."""
+    """Write bytes to ``path`` through a temporary file and a rename in the same folder; a
+    file that is replaced keeps its permission bits."""
     path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        mode = stat.S_IMODE(path.stat().st_mode)
+    except FileNotFoundError:
+        mode = 0o666 & ~_umask()  # mkstemp makes 0600; give a new file the usual mode
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the usual mode
+        os.chmod(tmp, mode)
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
             handle.flush()

@@ -73,14 +73,27 @@ def location_figure(rec: ScanRecord, fields: dict[str, Any], data: Path, family:
         rec.sample_heading_rad,
         title="observed motion samples (test)",
     )
-    plots.plot_motion_map(axes[1, 0], ours, cell_m=1.0, title="Ours: motion map")
+    # Arrows fade with Ours' own frequency score; the Motion baseline has no frequency head, so
+    # its arrows are drawn where the scan saw.
+    frequency = ours.frequency_map().cpu().numpy()
+    plots.plot_motion_map(
+        axes[1, 0],
+        ours,
+        cell_m=1.0,
+        title="Ours: motion map",
+        frequency=frequency,
+        points=rec.points,
+    )
     plots.add_colour_wheel(axes[1, 0])
     plots.plot_motion_map(
-        axes[1, 1], fields["motion"], cell_m=1.0, title="Motion baseline: motion map"
+        axes[1, 1],
+        fields["motion"],
+        cell_m=1.0,
+        title="Motion baseline: motion map",
+        visible=np.asarray(rec.visibility),
+        points=rec.points,
     )
-    plots.plot_frequency_map(
-        axes[1, 2], ours.frequency_map().cpu().numpy(), title="Ours: frequency"
-    )
+    plots.plot_frequency_map(axes[1, 2], frequency, title="Ours: frequency")
     nll = -ours.log_prob(rec.sample_xy, rec.sample_speed_mps, rec.sample_heading_rad)
     plots.plot_nll_map(axes[1, 3], rec.sample_xy, nll, title="Ours: NLL per 0.5 m cell")
     fig.suptitle(f"{location_of(rec.sequence)} ({family}), never seen in training", fontsize=15)
@@ -265,9 +278,11 @@ def write_report(
         "Top: the input scan coloured by height (navy low, yellow high), its visibility mask, "
         "the simulator's true walking flow over the whole sequence and the observed motion "
         "samples the NLL scores. Bottom: the motion maps of Ours and of the Motion baseline "
-        "(one arrow per mode and 1 m cell; opacity = weight, length = speed, hue = heading "
-        "as on the wheel: right red, up light green, left cyan, down purple), Ours' frequency "
-        "map and its NLL per cell."
+        "over the scan's walls in grey (one arrow per mode and 1 m cell; length = speed, hue = "
+        "heading as on the wheel: right red, up light green, left cyan, down purple; opacity = "
+        "weight × Ours' frequency score, none below 0.05, and for the Motion baseline, which "
+        "predicts no frequency, weight where the scan saw), Ours' frequency map and its NLL "
+        "per cell."
     )
     for loc, rec in middle_records(cache, "test_unknown").items():
         fields = {n: e.estimate(np.asarray(rec.points)) for n, e in estimators.items()}

@@ -13,3 +13,8 @@ class DataError(EgonemoError, ValueError):
 
 class CheckpointError(EgonemoError, ValueError):
     """A checkpoint file that is missing, corrupt or not an egonemo checkpoint."""
+
+
+class OutputError(EgonemoError, OSError):
+    """An output path that cannot or must not be written (a folder, a read-only file, a folder
+    without write permission, a suffix that names no format)."""

@@ -1,8 +1,11 @@
 """The paper's pictures, each a function drawing on a given matplotlib Axes.
 
-- :func:`plot_motion_map`: velocity modes as arrows on a grid; opacity = mixture weight,
-  length = speed, hue = heading on the cyclic ``hsv`` colormap (right red, up light green,
-  left cyan, down purple, as in the paper), with :func:`add_colour_wheel` as its legend.
+- :func:`plot_motion_map`: velocity modes as arrows on a grid over the scan; opacity = mixture
+  weight × the model's frequency score there (no arrow where the score is below
+  :data:`MIN_FREQUENCY`: the model says nobody walks there), length = speed, hue = heading on
+  the cyclic ``hsv`` colormap (right red, up light green, left cyan, down purple, as in the
+  paper), with :func:`add_colour_wheel` as its legend. The arrows come from
+  :func:`motion_map_arrows`, the scan's points from :func:`scan_points_to_draw`.
 - :func:`plot_frequency_map`, :func:`plot_visibility`: BEV maps on the crop.
 - :func:`plot_lidar_bev`: a scan from above, coloured by height from navy to yellow.
 - :func:`plot_nll_map`: the per-cell mean NLL of test samples.
@@ -18,6 +21,7 @@ from __future__ import annotations
 import csv
 import math
 from pathlib import Path
+from typing import NamedTuple
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -37,6 +41,21 @@ CENTRAL_EXTENT: Extent = (-5.0, 5.0, -5.0, 5.0)
 
 HEADING_CMAP = "hsv"
 """Cyclic colormap of headings: 0 red, π/2 light green, π cyan, 3π/2 purple."""
+
+MIN_FREQUENCY = 0.05
+"""Frequency score below which a motion map draws no arrow. The mixture head answers at every
+position, walls and furniture included; where the frequency head scores the position below
+this (behind walls, in space no one walks in) that answer is no prediction, and the map is
+left empty there instead of drawing it faintly."""
+
+MAX_SCAN_POINTS = 20_000
+"""Most scan points a motion map draws under its arrows (a random subset of those in the height
+band: a scan has ~10⁵, and the walls read as well from a fifth of them)."""
+
+SCAN_BAND_ABOVE_FLOOR_M = (0.3, 2.0)
+"""Heights above the scan's floor whose points a motion map draws: walls, furniture and people,
+not the floor (whose returns would grey out the walkable space) or the ceiling. The same band
+as the occupancy input's (:func:`egonemo.model.occupancy.occupancy_image`)."""
 
 
 def heading_colours(
@@ -115,6 +134,63 @@ def _frame(ax: Axes, extent: Extent, title: str | None) -> Axes:
     return ax
 
 
+class MapArrows(NamedTuple):
+    """The arrows of a motion map, one per drawn mode: positions ``(A, 2)`` in metres, mean
+    speeds (m/s), mean headings (rad), mixture weights and opacities, each ``(A,)``."""
+
+    xy: np.ndarray
+    speed_mps: np.ndarray
+    heading_rad: np.ndarray
+    weight: np.ndarray
+    alpha: np.ndarray
+
+
+def grid_values_at(
+    grid: npt.ArrayLike, xy: npt.ArrayLike, extent: Extent = CROP_EXTENT
+) -> np.ndarray:
+    """``(M,)`` values of a ``(H, W)`` map over ``extent`` (indexed ``[iy, ix]``, as
+    :mod:`egonemo.data.grid`) in the cells holding positions ``(M, 2)``; 0 outside the map."""
+    image = np.asarray(grid, dtype=float)
+    h, w = image.shape
+    x0, x1, y0, y1 = extent
+    pos = np.asarray(xy, dtype=float).reshape(-1, 2)
+    ix = np.floor((pos[:, 0] - x0) / (x1 - x0) * w).astype(np.int64)
+    iy = np.floor((pos[:, 1] - y0) / (y1 - y0) * h).astype(np.int64)
+    inside = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h)
+    values = np.zeros(len(pos))
+    values[inside] = image[iy[inside], ix[inside]]
+    return values
+
+
+def motion_map_arrows(
+    field: MoDField,
+    extent: Extent,
+    cell_m: float = 0.5,
+    min_weight: float = 0.05,
+    frequency: npt.ArrayLike | None = None,
+    visible: npt.ArrayLike | None = None,
+    min_frequency: float = MIN_FREQUENCY,
+) -> MapArrows:
+    """The arrows of :func:`plot_motion_map`: the modes of :func:`mode_arrows`, with opacity
+    = weight × the frequency score of the arrow's cell.
+
+    ``frequency``: the ``(100, 100)`` score map in [0, 1] over the crop (``field.frequency_map()``);
+    cells scoring below ``min_frequency`` get no arrow. ``visible``: the scan's ``(100, 100)``
+    visibility mask, for a model without a frequency head; unseen cells get no arrow. Without
+    either, opacity = weight.
+    """
+    xy, speed, heading, weight = mode_arrows(field, extent, cell_m, min_weight)
+    score = np.ones(len(xy))
+    keep = np.ones(len(xy), dtype=bool)
+    if frequency is not None:
+        score = grid_values_at(frequency, xy)
+        keep &= score >= min_frequency
+    if visible is not None:
+        keep &= grid_values_at(np.asarray(visible, dtype=float), xy) > 0.5
+    alpha = weight * score
+    return MapArrows(xy[keep], speed[keep], heading[keep], weight[keep], alpha[keep])
+
+
 def draw_mode_arrows(
     ax: Axes,
     field: MoDField,
@@ -122,10 +198,43 @@ def draw_mode_arrows(
     cell_m: float = 0.5,
     min_weight: float = 0.05,
     scale_m_per_mps: float = 0.6,
+    frequency: npt.ArrayLike | None = None,
+    visible: npt.ArrayLike | None = None,
+    min_frequency: float = MIN_FREQUENCY,
 ) -> None:
-    """The arrows of :func:`plot_motion_map` alone (no axes set-up), e.g. under trajectories."""
-    xy, speed, heading, weight = mode_arrows(field, extent, cell_m, min_weight)
-    _arrows(ax, xy, speed, heading, weight, scale_m_per_mps, width=0.004)
+    """The arrows of :func:`plot_motion_map` alone (no axes set-up), e.g. under trajectories;
+    ``frequency``, ``visible`` and ``min_frequency`` as :func:`motion_map_arrows`."""
+    arrows = motion_map_arrows(field, extent, cell_m, min_weight, frequency, visible, min_frequency)
+    _arrows(
+        ax, arrows.xy, arrows.speed_mps, arrows.heading_rad, arrows.alpha, scale_m_per_mps,
+        width=0.004,
+    )  # fmt: skip
+
+
+def scan_points_to_draw(
+    points: npt.ArrayLike,
+    extent: Extent = CROP_EXTENT,
+    max_points: int = MAX_SCAN_POINTS,
+    band_above_floor_m: tuple[float, float] | None = SCAN_BAND_ABOVE_FLOOR_M,
+    seed: int = 0,
+) -> np.ndarray:
+    """``(P, 2)`` positions of the scan's points ``(N, 3+)`` to draw from above: those inside
+    ``extent`` and, unless ``band_above_floor_m`` is None, at those heights above the scan's
+    floor (:func:`~egonemo.model.occupancy.estimate_floor_z`); at most ``max_points`` of them,
+    a random subset drawn with ``seed``, in the scan's order."""
+    from egonemo.model.occupancy import estimate_floor_z
+
+    p = np.asarray(points, dtype=float)
+    p = p[np.isfinite(p[:, :3]).all(axis=1)]
+    x0, x1, y0, y1 = extent
+    p = p[(p[:, 0] >= x0) & (p[:, 0] < x1) & (p[:, 1] >= y0) & (p[:, 1] < y1)]
+    if band_above_floor_m is not None and len(p):
+        height = p[:, 2] - float(estimate_floor_z(torch.from_numpy(p[:, :3])))
+        p = p[(height >= band_above_floor_m[0]) & (height < band_above_floor_m[1])]
+    if len(p) > max_points:
+        chosen = np.random.default_rng(seed).choice(len(p), size=max_points, replace=False)
+        p = p[np.sort(chosen)]
+    return np.asarray(p[:, :2])
 
 
 def plot_motion_map(
@@ -136,11 +245,48 @@ def plot_motion_map(
     min_weight: float = 0.05,
     scale_m_per_mps: float = 0.6,
     title: str | None = "motion map",
+    *,
+    frequency: npt.ArrayLike | None = None,
+    visible: npt.ArrayLike | None = None,
+    points: npt.ArrayLike | None = None,
+    min_frequency: float = MIN_FREQUENCY,
+    max_points: int = MAX_SCAN_POINTS,
 ) -> Axes:
-    """Velocity modes of ``field`` as arrows on a ``cell_m`` grid over ``extent``."""
-    draw_mode_arrows(ax, field, extent, cell_m, min_weight, scale_m_per_mps)
+    """Velocity modes of ``field`` as arrows on a ``cell_m`` grid over ``extent``, over the scan.
+
+    ``frequency`` (the model's ``(100, 100)`` score map over the crop) or, for a model without
+    a frequency head, ``visible`` (the scan's visibility mask) say where the map knows people
+    walk: :func:`motion_map_arrows`. ``points``: the scan ``(N, 3+)``, drawn in grey under the
+    arrows (:func:`scan_points_to_draw`, at most ``max_points``). A caption under the x label
+    says what the opacity and the grey points mean.
+    """
+    parts: list[str] = []
+    if points is not None:
+        xy = scan_points_to_draw(points, extent, max_points)
+        ax.scatter(
+            xy[:, 0], xy[:, 1], s=0.3, c="0.55", linewidths=0, zorder=1, rasterized=True,
+            label="scan",
+        )  # fmt: skip
+    draw_mode_arrows(
+        ax, field, extent, cell_m, min_weight, scale_m_per_mps, frequency, visible, min_frequency
+    )
     ax.plot(0.0, 0.0, marker="^", color="k", ms=8, zorder=4)  # the sensor
-    return _frame(ax, extent, title)
+    if frequency is not None:
+        parts.append(f"opacity = mode weight × frequency score (no arrow below {min_frequency:g})")
+    else:
+        parts.append("opacity = mode weight")
+    if visible is not None:
+        parts.append("no arrow where the scan saw nothing")
+    if points is not None:
+        lo, hi = SCAN_BAND_ABOVE_FLOOR_M
+        parts.append(f"grey: scan points {lo:g}–{hi:g} m above the floor")
+    _frame(ax, extent, title)
+    # Under the x label, wherever the layout puts it (a caption line of the figure).
+    ax.annotate(
+        "; ".join(parts), xy=(0.5, 0.0), xycoords=ax.xaxis.label, xytext=(0.0, -3.0),
+        textcoords="offset points", ha="center", va="top", fontsize=7, color="0.25",
+    )  # fmt: skip
+    return ax
 
 
 def add_colour_wheel(

@@ -105,3 +105,77 @@ def test_a_scan_without_usable_points_fails_instead_of_writing_a_map(
     err = capsys.readouterr().err
     assert "bad.pcd" in err and message in err
     assert not out.exists()
+
+
+def test_the_suffix_names_the_format_and_json_holds_the_npz_arrays(
+    files: tuple[Path, Path], tmp_path: Path
+) -> None:
+    import json
+
+    ckpt, scan = files
+    base = ["estimate", "--checkpoint", str(ckpt), "--scan", str(scan), "--device", "cpu"]
+    assert main([*base, "--out", str(tmp_path / "mod.npz")]) == 0  # no --format: the suffix
+    npz = np.load(tmp_path / "mod.npz")
+    assert main([*base, "--out", str(tmp_path / "mod.json")]) == 0
+    doc = json.loads((tmp_path / "mod.json").read_text())
+    assert doc["format"] == "egonemo-map-of-dynamics" and doc["version"] == 1
+    for key in ("xy", "weights", "mean_speed_mps", "mean_heading_rad", "cov", "frequency"):
+        np.testing.assert_allclose(np.array(doc[key]), npz[key], rtol=1e-6, err_msg=key)
+    assert np.array(doc["frequency_map"]).shape == (100, 100)
+    assert doc["model_config"]["name"] == "motion-gs-freq-pni"
+    # --format overrides the suffix: CSV text in a .txt file.
+    assert main([*base, "--out", str(tmp_path / "mod.txt"), "--format", "csv"]) == 0
+    assert (tmp_path / "mod.txt").read_text().startswith("x,y,theta,rho,c_tt")
+
+
+def test_outputs_are_checked_before_the_model_runs(
+    files: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import stat
+
+    _, scan = files
+    # A checkpoint that does not exist: any error about it would mean the model was reached.
+    base = ["estimate", "--checkpoint", str(tmp_path / "absent.ckpt"), "--scan", str(scan)]
+    locked = tmp_path / "locked.csv"
+    locked.write_text("precious")
+    locked.chmod(0o444)
+    assert main([*base, "--out", str(locked)]) == 2
+    err = capsys.readouterr().err
+    assert "locked.csv is read-only and is not replaced" in err and "absent.ckpt" not in err
+    assert locked.read_text() == "precious" and stat.S_IMODE(locked.stat().st_mode) == 0o444
+    assert main([*base, "--out", str(tmp_path / "mod.xyz")]) == 2
+    assert "its suffix .xyz names no format" in capsys.readouterr().err
+    assert main([*base, "--out", str(scan / "mod.csv")]) == 2  # under a file: not writable
+    assert "cannot write" in capsys.readouterr().err
+    assert not list(tmp_path.glob("mod.*"))
+
+
+def test_a_region_beyond_the_models_crop_is_refused(
+    files: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ckpt, scan = files
+    out = tmp_path / "mod.csv"
+    args = ["estimate", "--checkpoint", str(ckpt), "--scan", str(scan), "--out", str(out)]
+    assert main([*args, "--device", "cpu", "--set", "region_m=30"]) == 2
+    assert "region_m=30: the model maps the 20 m x 20 m around the sensor" in (
+        capsys.readouterr().err
+    )
+    assert not out.exists()
+    assert main([*args, "--device", "cpu", "--set", "region_m=20", "--set", "step_m=2"]) == 0
+    assert len(np.loadtxt(out, delimiter=",", skiprows=1)) == 100 * 3
+
+
+def test_print_config_needs_no_other_argument_and_help_lists_the_columns(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    with pytest.raises(SystemExit) as done:
+        main(["estimate", "--print-config"])
+    assert done.value.code == 0 and "region_m: 10.0" in capsys.readouterr().out
+    assert main(["estimate", "--out", "x.csv"]) == 2
+    assert "give the scan: --scan FILE" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["estimate", "--help"])
+    text = capsys.readouterr().out
+    for column in ("observation_ratio", "motion_ratio", "c_tt", "rho", "theta", "frequency_map"):
+        assert column in text
+    assert "central 10 m at 0.5 m" in text and "the model covers 20 m" in text

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from egonemo import MoDEstimator
-from egonemo.errors import EgonemoError
+from egonemo.errors import DataError, EgonemoError
 from egonemo.field import MoDField
 from egonemo.model.estimator import CheckpointError, load_checkpoint, save_checkpoint
 from egonemo.model.network import EgoNeMo
@@ -74,7 +74,8 @@ def test_field_api(trained: tuple[Path, EgoNeMo, EgoNeMoConfig]) -> None:
 
 def test_estimate_batch_equals_one_by_one(trained: tuple[Path, EgoNeMo, EgoNeMoConfig]) -> None:
     est = MoDEstimator.from_checkpoint(trained[0])
-    clouds = [_cloud(7), _cloud(8, n=10), _cloud(9, n=0)]
+    # Clouds of very different sizes (one of a single point) are padded into one batch.
+    clouds = [_cloud(7), _cloud(8, n=10), _cloud(9, n=1)]
     fields = est.estimate_batch(clouds)
     xy = np.array([[1.0, -1.0], [0.0, 4.0]])
     for cloud, field in zip(clouds, fields, strict=True):
@@ -84,6 +85,8 @@ def test_estimate_batch_equals_one_by_one(trained: tuple[Path, EgoNeMo, EgoNeMoC
             one.log_prob(xy, [1.0, 1.0], [0.0, 3.0]),
             rtol=1e-5,
         )
+    with pytest.raises(DataError, match=r"scans\[1\] holds no points"):
+        est.estimate_batch([_cloud(7), _cloud(9, n=0)])  # what read_scan refuses, refused
 
 
 def test_motion_only_model_has_no_frequency(

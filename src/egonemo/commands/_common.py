@@ -143,8 +143,9 @@ def scan_from_args(args: argparse.Namespace) -> tuple[Any, str]:
             )
         seq, index = scan_of_frame(args.data, args.seq, args.frame)
         return seq.scan(index), f"frame {args.frame} of sequence {args.seq}"
-    from egonemo.data.user_scan import base_T_sensor_from, read_matrix, read_scan, to_base_frame
+    from egonemo.data.user_scan import read_scan
 
-    matrix = read_matrix(args.base_transform) if args.base_transform else None
-    pose = base_T_sensor_from(args.base_height, matrix)
-    return to_base_frame(read_scan(args.scan), pose), f"scan {args.scan}"
+    points = read_scan(
+        args.scan, base_height=args.base_height, base_transform=args.base_transform or None
+    )
+    return points, f"scan {args.scan}"

@@ -50,6 +50,9 @@ def run(args: argparse.Namespace) -> int:
     for name, entry in PRETRAINED.items():
         found = "" if (pretrained_dir() / entry.file).is_file() else "  (file missing!)"
         rows.append(("model", f"pretrained:{name}: {entry.summary}{found}"))
+    from egonemo.config import packaged_configs
+
+    rows.append(("configs", f"{', '.join(packaged_configs())}  (--config NAME)"))
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         print(f"{key:<{width}}  {value}")

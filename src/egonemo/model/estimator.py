@@ -34,6 +34,7 @@ from egonemo.config import (
     config_hash,
     config_to_dict,
 )
+from egonemo.data.scan_checks import check_points
 from egonemo.errors import CheckpointError, EgonemoError
 from egonemo.field import mixture_log_prob
 from egonemo.mixture import SWGMM, check_query_shapes
@@ -455,7 +456,10 @@ class MoDEstimator:
     @torch.no_grad()
     def estimate(self, points: npt.ArrayLike | Tensor, padding: Padding = "border") -> ScanField:
         """The MoD field of one scan ``(N, 3|4)`` (x, y, z[, intensity]) in its base frame;
-        ``padding``: what it answers outside the crop (:class:`LidarMoDField`)."""
+        ``padding``: what it answers outside the crop (:class:`LidarMoDField`). Raises
+        :class:`~egonemo.errors.DataError` for a scan that :func:`egonemo.read_scan` refuses
+        (empty, transposed, in centimetres or millimetres, none of it in the crop; see
+        :mod:`egonemo.data.scan_checks`), and warns when its floor is off the base frame's."""
         return self.estimate_batch([points], padding)[0]
 
     @torch.no_grad()
@@ -463,7 +467,14 @@ class MoDEstimator:
         self, scans: Sequence[npt.ArrayLike | Tensor], padding: Padding = "border"
     ) -> list[ScanField]:
         """One field per scan, encoded in a single forward pass (with its ``rotations`` turns
-        of every scan)."""
+        of every scan).
+
+        Each scan is checked first (:func:`~egonemo.data.scan_checks.check_points`: the errors
+        and warnings of :func:`egonemo.read_scan`, and a warning when its floor is not where
+        the base frame has it)."""
+        names = ["points"] if len(scans) == 1 else [f"scans[{i}]" for i in range(len(scans))]
+        for scan, name in zip(scans, names, strict=True):
+            check_points(scan, name, stacklevel=4)  # past torch.no_grad's wrapper: the caller
         clouds = [_as_points(p, self.device) for p in scans]
         model = self.inference_model
         canonical = self.config.model.canonical != "none"

@@ -175,7 +175,7 @@ def _split_frequency() -> np.ndarray:
     return freq
 
 
-def test_motion_map_opacity_is_weight_times_frequency() -> None:
+def test_motion_map_opacity_is_weight_times_relative_frequency() -> None:
     fig, ax = plt.subplots()
     plots.plot_motion_map(
         ax, SplitField(), extent=(-5, 5, -5, 5), cell_m=1.0, frequency=_split_frequency()
@@ -187,12 +187,13 @@ def test_motion_map_opacity_is_weight_times_frequency() -> None:
     assert np.all(xy[:, 1] < 2.0)
     main = np.abs(v) < 1e-9  # the 0.7-weight east/west modes; the others are the 0.3 north
     left = xy[:, 0] < 0
-    np.testing.assert_allclose(alpha[main & left], 0.7 * 0.5)
-    np.testing.assert_allclose(alpha[main & ~left], 0.7 * 0.8)
-    np.testing.assert_allclose(alpha[~main & left], 0.3 * 0.5)
-    np.testing.assert_allclose(alpha[~main & ~left], 0.3 * 0.8)
+    # Scores relative to the map's highest, 0.8: the busiest cells show their weights.
+    np.testing.assert_allclose(alpha[main & left], 0.7 * 0.5 / 0.8)
+    np.testing.assert_allclose(alpha[main & ~left], 0.7)
+    np.testing.assert_allclose(alpha[~main & left], 0.3 * 0.5 / 0.8)
+    np.testing.assert_allclose(alpha[~main & ~left], 0.3)
     caption = " ".join(t.get_text() for t in ax.texts)
-    assert "opacity = mode weight × frequency score" in caption
+    assert "opacity = mode weight × frequency score / its highest (0.80)" in caption
     plt.close(fig)
 
 
@@ -368,7 +369,7 @@ def test_cli_motion_map_takes_set_and_draws_weight_times_frequency(
     field = MoDEstimator.from_checkpoint(tiny_checkpoint, device="cpu").estimate(np.load(scan_file))
     score = plots.grid_values_at(field.frequency_map().numpy(), xy)
     weights = field.query(xy).to_numpy().weights  # (A, K)
-    ratio = alpha / score
+    ratio = alpha / (score / field.frequency_map().numpy().max())
     assert np.all(np.abs(weights - ratio[:, None]).min(axis=1) < 1e-5)
     assert any(isinstance(c, PathCollection) for c in ax.collections)  # the scan
 

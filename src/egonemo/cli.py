@@ -1,7 +1,9 @@
 """The ``egonemo`` command line: one program, one subcommand per pipeline stage.
 
 Each subcommand lives in ``egonemo.commands.<name>`` and exposes ``register(subparsers)``;
-heavy imports (torch, numba) happen inside the command, so ``egonemo --help`` stays fast.
+heavy imports (torch, numba) happen inside the command, so ``egonemo --help`` stays fast. Every
+command, down to the leaves of ``egonemo plot``, also takes ``--threads N``: torch's intra-op
+threads, applied before the command runs (:mod:`egonemo.threads`).
 """
 
 from __future__ import annotations
@@ -48,7 +50,41 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
             importlib.import_module(f"egonemo.commands.{module}").register(sub)
         else:
             sub.add_parser(name, help=help_text, add_help=False)
+    for leaf in {id(p): p for p in _leaf_parsers(parser)}.values():  # once per alias
+        add_threads_argument(leaf)
     return parser
+
+
+def add_threads_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--threads N`` (torch's intra-op threads) to a command."""
+    parser.add_argument(
+        "--threads",
+        type=_positive_int,
+        # Absent stays absent, so a command's own default never hides the rule's.
+        default=argparse.SUPPRESS,
+        metavar="N",
+        help="torch's intra-op threads (default: $OMP_NUM_THREADS if set, else one per free "
+        "core from the load average, at least 1; egonemo.threads)",
+    )
+
+
+def _leaf_parsers(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParser]:
+    """The parsers under ``parser`` that run a command: those without subcommands of their own
+    (``egonemo info``, ``egonemo plot lidar``); ``parser`` itself if it has none."""
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subs:
+        return [parser]
+    return [leaf for a in subs for child in a.choices.values() for leaf in _leaf_parsers(child)]
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number of threads ≥ 1, got {text!r}")
+    return value
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -57,6 +93,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = next((w for w in words if not w.startswith("-")), "")
     parser = build_parser(command if command in COMMANDS else "")
     args = parser.parse_args(words)
+    from egonemo.threads import configure_threads, threads_from_environment
+
+    configure_threads(getattr(args, "threads", None) or threads_from_environment())
     try:
         status = args.run(args)
     except EgonemoError as err:

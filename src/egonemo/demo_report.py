@@ -83,6 +83,7 @@ def location_figure(rec: ScanRecord, fields: dict[str, Any], data: Path, family:
         title="Ours: motion map",
         frequency=frequency,
         points=rec.points,
+        caption=False,
     )
     plots.add_colour_wheel(axes[1, 0])
     plots.plot_motion_map(
@@ -92,6 +93,7 @@ def location_figure(rec: ScanRecord, fields: dict[str, Any], data: Path, family:
         title="Motion baseline: motion map",
         visible=np.asarray(rec.visibility),
         points=rec.points,
+        caption=False,
     )
     plots.plot_frequency_map(axes[1, 2], frequency, title="Ours: frequency")
     nll = -ours.log_prob(rec.sample_xy, rec.sample_speed_mps, rec.sample_heading_rad)
@@ -280,7 +282,8 @@ def write_report(
         "samples the NLL scores. Bottom: the motion maps of Ours and of the Motion baseline "
         "over the scan's walls in grey (one arrow per mode and 1 m cell; length = speed, hue = "
         "heading as on the wheel: right red, up light green, left cyan, down purple; opacity = "
-        "weight × Ours' frequency score, none below 0.05, and for the Motion baseline, which "
+        "weight × Ours' frequency score relative to its highest, none below a score of 0.05, and "
+        "for the Motion baseline, which "
         "predicts no frequency, weight where the scan saw), Ours' frequency map and its NLL "
         "per cell."
     )

@@ -172,10 +172,12 @@ def motion_map_arrows(
     min_frequency: float = MIN_FREQUENCY,
 ) -> MapArrows:
     """The arrows of :func:`plot_motion_map`: the modes of :func:`mode_arrows`, with opacity
-    = weight × the frequency score of the arrow's cell.
+    = weight × the frequency score of the arrow's cell relative to the map's highest.
 
     ``frequency``: the ``(100, 100)`` score map in [0, 1] over the crop (``field.frequency_map()``);
-    cells scoring below ``min_frequency`` get no arrow. ``visible``: the scan's ``(100, 100)``
+    cells scoring below ``min_frequency`` get no arrow, and the busiest cell's arrows have their
+    weight as opacity (scores are relative to a scan's busiest cells, and rarely reach 1, so
+    the raw score would fade every arrow of a quiet scan). ``visible``: the scan's ``(100, 100)``
     visibility mask, for a model without a frequency head; unseen cells get no arrow. Without
     either, opacity = weight.
     """
@@ -183,8 +185,10 @@ def motion_map_arrows(
     score = np.ones(len(xy))
     keep = np.ones(len(xy), dtype=bool)
     if frequency is not None:
-        score = grid_values_at(frequency, xy)
-        keep &= score >= min_frequency
+        raw = grid_values_at(frequency, xy)
+        keep &= raw >= min_frequency
+        top = max(float(np.max(frequency)), min_frequency)
+        score = np.minimum(raw / top, 1.0)
     if visible is not None:
         keep &= grid_values_at(np.asarray(visible, dtype=float), xy) > 0.5
     alpha = weight * score
@@ -251,6 +255,7 @@ def plot_motion_map(
     points: npt.ArrayLike | None = None,
     min_frequency: float = MIN_FREQUENCY,
     max_points: int = MAX_SCAN_POINTS,
+    caption: bool = True,
 ) -> Axes:
     """Velocity modes of ``field`` as arrows on a ``cell_m`` grid over ``extent``, over the scan.
 
@@ -258,7 +263,8 @@ def plot_motion_map(
     a frequency head, ``visible`` (the scan's visibility mask) say where the map knows people
     walk: :func:`motion_map_arrows`. ``points``: the scan ``(N, 3+)``, drawn in grey under the
     arrows (:func:`scan_points_to_draw`, at most ``max_points``). A caption under the x label
-    says what the opacity and the grey points mean.
+    says what the opacity and the grey points mean (``caption=False``: none, for a figure of
+    many panels that explains them once).
     """
     parts: list[str] = []
     if points is not None:
@@ -272,7 +278,11 @@ def plot_motion_map(
     )
     ax.plot(0.0, 0.0, marker="^", color="k", ms=8, zorder=4)  # the sensor
     if frequency is not None:
-        parts.append(f"opacity = mode weight × frequency score (no arrow below {min_frequency:g})")
+        top = float(np.max(frequency))
+        parts.append(
+            f"opacity = mode weight × frequency score / its highest ({top:.2f}); no arrow "
+            f"below a score of {min_frequency:g}"
+        )
     else:
         parts.append("opacity = mode weight")
     if visible is not None:
@@ -281,6 +291,8 @@ def plot_motion_map(
         lo, hi = SCAN_BAND_ABOVE_FLOOR_M
         parts.append(f"grey: scan points {lo:g}–{hi:g} m above the floor")
     _frame(ax, extent, title)
+    if not caption:
+        return ax
     # Under the x label, wherever the layout puts it (a caption line of the figure).
     ax.annotate(
         "; ".join(parts), xy=(0.5, 0.0), xycoords=ax.xaxis.label, xytext=(0.0, -3.0),

@@ -11,14 +11,26 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 from egonemo import MoDEstimator
 from egonemo.data.dataset import DatasetConfig, ScanRecordDataset
 from egonemo.data.preprocess import PreprocessConfig, preprocess
 from egonemo.model.bev import BEVGrid
-from egonemo.model.canonical import canonical_turn, wall_angle
+from egonemo.model.canonical import (
+    BAND_ABOVE_FLOOR_M,
+    FLOOR_QUANTILE,
+    _key_float,
+    _quadrupled_gradient_sums,
+    _select,
+    _sortable_keys,
+    band_image,
+    canonical_turn,
+    wall_angle,
+)
 from egonemo.model.ensemble import RotationEnsembleField, rotate_cloud
 from egonemo.model.network import EgoNeMo
+from egonemo.model.occupancy import occupancy_image
 from egonemo.model.presets import EgoNeMoConfig
 from tests.data.jrdb_fixture import small_dataset
 
@@ -120,3 +132,130 @@ def test_a_canonical_model_reads_each_scan_in_its_canonical_frame(
     four = MoDEstimator.from_model(model, canonical, device="cpu", rotations=4).estimate(scan)
     assert isinstance(four, RotationEnsembleField)
     np.testing.assert_allclose(four.angles, [turn + k * math.pi / 2 for k in range(4)], atol=1e-6)
+
+
+def _torch_wall_angle(points: torch.Tensor, grid: BEVGrid) -> float:
+    """The torch form the canonical frame was trained with: the occupancy image, a Sobel
+    convolution, the angles of its gradients (the reference for the compiled pass)."""
+    image = occupancy_image([points], grid, (0.3, 2.0), 0.1).cpu()
+    sobel = torch.tensor([[-1.0, 0.0, 1.0], [-2.0, 0.0, 2.0], [-1.0, 0.0, 1.0]])[None, None]
+    gx = F.conv2d(image, sobel, padding=1)
+    gy = F.conv2d(image, sobel.transpose(-1, -2), padding=1)
+    theta = torch.atan2(gy, gx)
+    weight = gx.square() + gy.square()
+    s = float((weight * torch.sin(4 * theta)).sum())
+    c = float((weight * torch.cos(4 * theta)).sum())
+    if s == 0.0 and c == 0.0:
+        return 0.0
+    angle = math.atan2(s, c) / 4
+    return angle - math.pi / 2 if angle >= math.pi / 4 else angle
+
+
+def _cluttered(seed: int, n: int = 20_000) -> torch.Tensor:
+    """A turned room of ``_room`` plus people-sized blobs and scattered clutter."""
+    rng = np.random.default_rng(seed)
+    room = _room(float(rng.uniform(-90, 90)), seed).numpy()
+    blobs = rng.normal(0, 0.2, (n // 10, 4)) + np.append(rng.uniform(-9, 9, 2), [0.2, 0])
+    clutter = np.column_stack([rng.uniform(-12, 12, (n, 2)), rng.uniform(-1, 2.5, (n, 2))])
+    return torch.from_numpy(np.concatenate([room, blobs, clutter]).astype(np.float32))
+
+
+def _on_cell_edges(seed: int) -> torch.Tensor:
+    """Points exactly on cell edges and the crop's border, with heights exactly at the band's
+    ends over an exactly flat floor: where float32 rounding decides."""
+    rng = np.random.default_rng(seed)
+    n = 4000
+    xy = rng.integers(-52, 53, (n, 2)) * 0.2  # -10.4 .. 10.4 m, on the 0.2 m lattice
+    z = np.where(rng.uniform(size=n) < 0.5, -0.74, -0.74 + rng.choice([0.3, 2.0, 0.29, 1.99], n))
+    cloud = np.column_stack([xy, z, np.zeros(n)]).astype(np.float32)
+    cloud[:8, :3] = [[np.nan, 0, 0], [0, np.inf, 0], [0, 0, -np.inf], [10, 0, 0.5]] * 2
+    return torch.from_numpy(cloud)
+
+
+def _float64_scan(seed: int) -> torch.Tensor:
+    """A room in float64, offset so that its floor lies 1.3 m below the sensor."""
+    cloud = _room(float(seed * 17), seed).double()
+    cloud[:, 2] -= 0.56
+    return cloud
+
+
+CLOUDS: dict[str, Callable[[], torch.Tensor]] = {
+    **{f"room-{a:g}deg": (lambda a=a: _room(a)) for a in (0.0, 12.0, 33.0, 45.0, -20.0, 100.0)},
+    **{f"cluttered-{s}": (lambda s=s: _cluttered(s)) for s in range(4)},
+    **{f"cell-edges-{s}": (lambda s=s: _on_cell_edges(s)) for s in range(2)},
+    "float64": lambda: _float64_scan(3),
+    "half-outside-the-crop": lambda: _room(30.0) * torch.tensor([2.0, 2.0, 1.0, 1.0]),
+    "empty": lambda: torch.zeros(0, 4),
+    "all-outside-the-crop": lambda: _room(0.0) + torch.tensor([30.0, 0.0, 0.0, 0.0]),
+}
+
+
+@pytest.mark.parametrize("make", CLOUDS.values(), ids=CLOUDS.keys())
+def test_the_compiled_pass_is_the_torch_form(make: Callable[[], torch.Tensor]) -> None:
+    cloud = make()
+    want = occupancy_image([cloud], GRID, BAND_ABOVE_FLOOR_M, FLOOR_QUANTILE)
+    np.testing.assert_array_equal(band_image(cloud, GRID), want[0, 0].numpy())
+    assert wall_angle(cloud, GRID) == pytest.approx(_torch_wall_angle(cloud, GRID), abs=1e-6)
+
+
+@pytest.mark.parametrize(
+    "values",
+    [
+        np.random.default_rng(0).normal(0, 1, 5000),
+        np.random.default_rng(1).normal(-0.74, 0.01, 3000),  # a floor: one exponent, all < 0
+        np.r_[np.full(2000, -0.72), np.random.default_rng(2).uniform(-1, 3, 1000)],  # ties
+        np.array([3e38, -3e38, 1e-45, -1e-45, 0.0, -0.0, 1.0, -1.0, 2.5]),  # the extremes
+        np.array([7.0]),
+    ],
+    ids=["normal", "floor", "ties", "extremes", "one"],
+)
+def test_radix_selection_is_the_sorted_order(values: np.ndarray) -> None:
+    z = values.astype(np.float32)
+    keys = _sortable_keys(z)
+    distinct = np.unique(z)  # ascending, one of −0 and +0
+    assert (np.diff(_sortable_keys(distinct).astype(np.int64)) > 0).all()
+    assert [_key_float(k) for k in keys[:50]] == list(z[:50])
+    ranks = np.unique(np.linspace(0, len(z) - 1, 25).astype(int))
+    got = [_key_float(_select(keys, int(r))) for r in ranks]
+    np.testing.assert_array_equal(got, np.sort(z)[ranks])
+
+
+def test_the_band_constants_are_the_trained_ones() -> None:
+    assert (BAND_ABOVE_FLOOR_M, FLOOR_QUANTILE) == ((0.3, 2.0), 0.1)
+
+
+def _image(cells: list[tuple[int, int]], n: int = 9) -> np.ndarray:
+    image = np.zeros((n, n), dtype=np.uint8)
+    for iy, ix in cells:
+        image[iy, ix] = 1
+    return image
+
+
+@pytest.mark.parametrize(
+    ("cells", "want_s", "want_c"),
+    [
+        # One cell: its 8 neighbours' gradients are (±2, 0) and (0, ±2), each 2⁴ / 2² = 4,
+        # and (±1, ±1), each (1 + i)⁴ / 2 = −2: Σ = 8·4 − 4·2 = 8, no sine part.
+        ([(4, 4)], 0.0, 8.0),
+        # Two cells side by side in x: along their row (±2, 0) four times, 4 each; the rows
+        # above and below (1, ∓1), (1, ∓3), (−1, ∓3), (−1, ∓1), i.e. −2 + 2.8 + 2.8 − 2 each
+        # ((1 − 3i)⁴ = 28 + 96i over 10; the rows' sine parts cancel): 16 + 2·1.6.
+        ([(4, 4), (4, 5)], 0.0, 19.2),
+    ],
+    ids=["one-cell", "two-cells-along-x"],
+)
+def test_quadrupled_gradient_sums_by_hand(
+    cells: list[tuple[int, int]], want_s: float, want_c: float
+) -> None:
+    s, c = _quadrupled_gradient_sums(_image(cells))
+    assert (s, c) == pytest.approx((want_s, want_c))
+
+
+def test_walls_along_the_grid_and_along_its_diagonal() -> None:
+    """A wall in x (angle 0) and one along the diagonal (−π/4, the quarter turn's lower end)."""
+    t = torch.linspace(-8, 8, 4000)
+    floor = torch.stack([t.flip(0) * 0.5, t * 0.3, torch.full_like(t, -0.74)], 1)
+    along_x = torch.stack([t, torch.full_like(t, 3.1), torch.full_like(t, 0.0)], 1)
+    diagonal = torch.stack([t * 0.7, t * 0.7, torch.full_like(t, 0.0)], 1)
+    assert wall_angle(torch.cat([floor, along_x]), GRID) == pytest.approx(0.0, abs=1e-9)
+    assert wall_angle(torch.cat([floor, diagonal]), GRID) == pytest.approx(-math.pi / 4)

@@ -147,8 +147,8 @@ def _run_scene(args: argparse.Namespace) -> int:
 
 
 SCAN_PLOTS = {
-    "motion-map": "velocity modes as arrows over the scan (opacity = weight x frequency score, "
-    "length = speed, hue = heading)",
+    "motion-map": "velocity modes as arrows over the scan (opacity = weight x frequency score "
+    "relative to its highest, length = speed, hue = heading)",
     "frequency": "the predicted frequency score map",
     "lidar": "the scan from above, coloured by height",
     "visibility": "the visibility mask of the scan",

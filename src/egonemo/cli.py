@@ -9,9 +9,12 @@ threads, applied before the command runs (:mod:`egonemo.threads`).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import sys
-from collections.abc import Sequence
+import warnings
+from collections.abc import Iterator, Sequence
+from typing import TextIO
 
 from egonemo.errors import EgonemoError
 
@@ -97,7 +100,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     configure_threads(getattr(args, "threads", None) or threads_from_environment())
     try:
-        status = args.run(args)
+        with _warnings_as_messages(f"egonemo {args.command}"):
+            status = args.run(args)
     except EgonemoError as err:
         print(f"egonemo {args.command}: error: {err}", file=sys.stderr)
         return 2
@@ -105,6 +109,35 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"egonemo {args.command}: interrupted", file=sys.stderr)
         return 130
     return int(status or 0)
+
+
+@contextlib.contextmanager
+def _warnings_as_messages(prefix: str) -> Iterator[None]:
+    """egonemo's own warnings about the user's input (a scan's frame, dropped points) as one
+    line ``PREFIX: warning: ...`` on stderr, like its errors, instead of Python's
+    ``file:line: Category: ...`` with a line of egonemo's source; other warnings as usual."""
+    from egonemo.data.scan_checks import ScanWarning
+
+    default = warnings.showwarning
+
+    def show(
+        message: Warning | str,
+        category: type[Warning],
+        filename: str,
+        lineno: int,
+        file: TextIO | None = None,
+        line: str | None = None,
+    ) -> None:
+        if issubclass(category, ScanWarning):
+            print(f"{prefix}: warning: {message}", file=sys.stderr)
+        else:
+            default(message, category, filename, lineno, file, line)
+
+    warnings.showwarning = show
+    try:
+        yield
+    finally:
+        warnings.showwarning = default
 
 
 if __name__ == "__main__":

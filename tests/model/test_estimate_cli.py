@@ -179,3 +179,24 @@ def test_print_config_needs_no_other_argument_and_help_lists_the_columns(
     for column in ("observation_ratio", "motion_ratio", "c_tt", "rho", "theta", "frequency_map"):
         assert column in text
     assert "central 10 m at 0.5 m" in text and "the model covers 20 m" in text
+
+
+def test_the_cli_says_when_the_floor_is_off_the_base_frame(
+    files: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ckpt, _ = files
+    rng = np.random.default_rng(3)
+    floor = np.column_stack([rng.uniform(-8, 8, (4000, 2)), np.zeros(4000)])  # floor at z = 0
+    walls = np.column_stack(
+        [rng.uniform(-8, 8, 2000), np.full(2000, 3.0), rng.uniform(0.0, 2.5, 2000)]
+    )
+    scan = tmp_path / "on-the-floor.npy"
+    np.save(scan, np.column_stack([np.concatenate([floor, walls]), np.ones(6000)]))
+    out = tmp_path / "mod.csv"
+    args = ["estimate", "--checkpoint", str(ckpt), "--scan", str(scan), "--out", str(out)]
+    assert main([*args, "--device", "cpu"]) == 0
+    err = capsys.readouterr().err
+    # One line in the CLI's own voice, with the fix; the map is still written.
+    assert "egonemo estimate: warning: points: the floor is at z = " in err
+    assert "expected about -0.74 m" in err and "--base-transform" in err
+    assert "ScanFrameWarning" not in err and out.is_file()

@@ -38,7 +38,6 @@ from pathlib import Path
 import numba
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import Tensor
 
 import egonemo.model.estimator as estimator_module
@@ -48,33 +47,13 @@ from egonemo.data.scan_checks import check_points
 from egonemo.model import canonical
 from egonemo.model.bev import BEVGrid
 from egonemo.model.ensemble import rotate_cloud
-from egonemo.model.occupancy import occupancy_image
 from egonemo.threads import configure_threads, load_average, usable_cores
 
 MODELS = {"edge": "egonemo-synth-edge", "default": "egonemo-synth"}
-_SOBEL_X = torch.tensor([[-1.0, 0.0, 1.0], [-2.0, 0.0, 2.0], [-1.0, 0.0, 1.0]])
-
-
-def torch_wall_angle(points: Tensor, grid: BEVGrid) -> float:
-    """The torch form of :func:`egonemo.model.canonical.wall_angle` (the reference)."""
-    image = occupancy_image(
-        [points], grid, canonical.BAND_ABOVE_FLOOR_M, canonical.FLOOR_QUANTILE
-    ).cpu()
-    sobel = _SOBEL_X[None, None]
-    gx = F.conv2d(image, sobel, padding=1)
-    gy = F.conv2d(image, sobel.transpose(-1, -2), padding=1)
-    theta = torch.atan2(gy, gx)
-    weight = gx.square() + gy.square()
-    s = float((weight * torch.sin(4 * theta)).sum())
-    c = float((weight * torch.cos(4 * theta)).sum())
-    if s == 0.0 and c == 0.0:
-        return 0.0
-    angle = math.atan2(s, c) / 4
-    return angle - math.pi / 2 if angle >= math.pi / 4 else angle
 
 
 def torch_canonical_turn(points: Tensor, grid: BEVGrid) -> float:
-    return math.pi / 4 - torch_wall_angle(points, grid)
+    return math.pi / 4 - canonical.wall_angle_torch(points, grid)
 
 
 @contextmanager
@@ -114,7 +93,7 @@ def canonical_part(points: np.ndarray, xy: np.ndarray, args: argparse.Namespace)
     v1 = MoDEstimator.pretrained("egonemo-synth-v1", device="cpu")
     print(
         f"wall angle: compiled {canonical.wall_angle(cloud, grid):.9f} rad, "
-        f"torch form {torch_wall_angle(cloud, grid):.9f} rad"
+        f"torch form {canonical.wall_angle_torch(cloud, grid):.9f} rad"
     )
 
     def default_with(turn: Callable[[Tensor, BEVGrid], float]) -> Callable[[], None]:
@@ -125,7 +104,7 @@ def canonical_part(points: np.ndarray, xy: np.ndarray, args: argparse.Namespace)
         return run
 
     jobs = {
-        "wall angle, torch form": lambda: torch_wall_angle(cloud, grid),
+        "wall angle, torch form": lambda: canonical.wall_angle_torch(cloud, grid),
         "wall angle, compiled": lambda: canonical.wall_angle(cloud, grid),
         f"egonemo-synth scan + {QUERIES} queries, torch-form turn": default_with(
             torch_canonical_turn

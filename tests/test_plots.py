@@ -280,37 +280,15 @@ def test_plot_config_defaults_are_the_plots_constants() -> None:
 
 
 def save_tiny_checkpoint(path: Path, preset_name: str = "motion-gs-freq-pni") -> Path:
-    """A tiny untrained EgoNeMo of a preset saved as a checkpoint (as tests/model/conftest)."""
-    import dataclasses
-
+    """A tiny untrained EgoNeMo of a preset (tests/model/conftest's) saved as a checkpoint."""
     import torch
 
     from egonemo.model.estimator import save_checkpoint
     from egonemo.model.network import EgoNeMo
-    from egonemo.model.presets import (
-        BackboneConfig,
-        FrequencyHeadConfig,
-        MotionHeadConfig,
-        OccupancyConfig,
-        PillarConfig,
-        preset,
-    )
+    from tests.model.conftest import tiny_config
 
     torch.manual_seed(0)
-    cfg = preset(preset_name)
-    model = dataclasses.replace(
-        cfg.model,
-        pillars=PillarConfig(channels=8, bn_momentum=0.1),
-        occupancy=OccupancyConfig(stem_channels=(8,)),
-        backbone=BackboneConfig(
-            block_channels=(8, 8, 8), block_layers=(1, 1, 1), up_channels=8, out_channels=8
-        ),
-        motion_head=MotionHeadConfig(hidden=(16, 16)),
-        frequency_head=None
-        if cfg.model.frequency_head is None
-        else FrequencyHeadConfig(channels=(8, 8, 8)),
-    )
-    cfg = dataclasses.replace(cfg, model=model)
+    cfg = tiny_config(preset_name)
     save_checkpoint(path, EgoNeMo(cfg.model), cfg, seed=0, step=0)
     return path
 

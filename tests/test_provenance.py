@@ -104,6 +104,16 @@ def test_the_demo_world_is_none_of_the_packaged_models_places_by_default() -> No
     assert f"test_unknown_locations: {len(new_places)} place(s)" in message
 
 
+def test_a_site_recorded_on_another_day_is_a_training_place() -> None:
+    # JRDB records one site on several days: the same room, another date in the name.
+    trained = ["jrdb/gates-ai-lab-2019-02-08", "jrdb/bytes-cafe-2019-02-07"]
+    scored = {"test": ["gates-ai-lab-2019-04-17_0", "packard-poster-session-2019-03-20_1"]}
+    assert trained_places_scored(trained, "jrdb", scored) == {
+        "test": ["jrdb/gates-ai-lab-2019-04-17"]
+    }
+    assert trained_places_scored(trained, "sit", scored) == {}  # another world
+
+
 def test_the_warning_names_a_few_places_and_counts_the_rest() -> None:
     keys = [f"w/p{i}" for i in range(MAX_NAMED + 3)]
     message = overlap_warning("m", {"test_unknown": keys})

@@ -18,8 +18,9 @@ from egonemo import plots
 from egonemo.config import config_to_yaml
 from egonemo.data.dataset import DatasetConfig, ScanRecordDataset
 from egonemo.data.records import ScanRecord
-from egonemo.evaluate import TABLE_HEADER, location_of, table_cells
+from egonemo.evaluate import TABLE_HEADER, table_cells
 from egonemo.geometry import invert, transform_points, transform_vectors
+from egonemo.provenance import place_of
 from egonemo.report import Report
 
 if TYPE_CHECKING:
@@ -39,7 +40,7 @@ def middle_records(cache: Path, split: str) -> dict[str, ScanRecord]:
         by_seq.setdefault(ds.record(i).sequence, []).append(i)
     chosen: dict[str, ScanRecord] = {}
     for seq in sorted(by_seq):
-        loc = location_of(seq)
+        loc = place_of(seq)
         if loc not in chosen:
             idx = by_seq[seq]
             chosen[loc] = ds.record(idx[len(idx) // 2])
@@ -98,7 +99,7 @@ def location_figure(rec: ScanRecord, fields: dict[str, Any], data: Path, family:
     plots.plot_frequency_map(axes[1, 2], frequency, title="Ours: frequency")
     nll = -ours.log_prob(rec.sample_xy, rec.sample_speed_mps, rec.sample_heading_rad)
     plots.plot_nll_map(axes[1, 3], rec.sample_xy, nll, title="Ours: NLL per 0.5 m cell")
-    fig.suptitle(f"{location_of(rec.sequence)} ({family}), never seen in training", fontsize=15)
+    fig.suptitle(f"{place_of(rec.sequence)} ({family}), never seen in training", fontsize=15)
     fig.tight_layout()
     return fig
 
@@ -166,8 +167,8 @@ def write_report(
     }
 
     rep = Report("EgoNeMo demo: maps of pedestrian dynamics from one LiDAR scan")
-    unknown_locs = sorted({location_of(s) for s in splits["test_unknown"]})
-    train_locs = sorted({location_of(s) for s in splits["train"]})
+    unknown_locs = sorted({place_of(s) for s in splits["test_unknown"]})
+    train_locs = sorted({place_of(s) for s in splits["train"]})
     kinds = ", ".join(sorted(set(families.values())))
     rep.paragraph(
         f"A synthetic world of {len(families)} locations ({kinds}) "

@@ -33,6 +33,7 @@ from egonemo.field import MoDField
 from egonemo.geometry import wrap_angle
 from egonemo.model.ensemble import rotation_angles
 from egonemo.model.evaluation import PaperNLL, paper_nll
+from egonemo.provenance import place_of
 from egonemo.yardsticks import (
     MOVING_MIN_SPEED_MPS,
     BaseFrameView,
@@ -290,11 +291,6 @@ def split_records(cache: str | Path, split: str) -> list[ScanRecord]:
     return [ds.record(i) for i in range(len(ds))]
 
 
-def location_of(sequence: str) -> str:
-    """The place a sequence was recorded at: its name without the final ``_k`` (JRDB style)."""
-    return sequence.rsplit("_", 1)[0]
-
-
 def moving_world_samples(
     records: Iterable[ScanRecord], min_speed_mps: float = MOVING_MIN_SPEED_MPS
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -360,7 +356,7 @@ def ceiling_fields(
     """
     by_location: dict[str, list[ScanRecord]] = {}
     for r in records:
-        by_location.setdefault(location_of(r.sequence) if by_place else r.sequence, []).append(r)
+        by_location.setdefault(place_of(r.sequence) if by_place else r.sequence, []).append(r)
     out = {}
     for location, recs in sorted(by_location.items()):
         xy, speed, heading = moving_world_samples(recs, min_speed_mps)
@@ -386,7 +382,7 @@ def score_ceiling(
     sites = ceiling_fields(records, min_speed_mps, seed, by_place)
 
     def key(rec: ScanRecord) -> str:
-        return location_of(rec.sequence) if by_place else rec.sequence
+        return place_of(rec.sequence) if by_place else rec.sequence
 
     def site(rec: ScanRecord) -> MoDField:
         return BaseFrameView(sites[key(rec)], rec.world_T_base)

@@ -11,6 +11,9 @@ places of its training split, where
 - PLACE is the sequence name without its final ``_k`` (JRDB's naming; one place, several
   recordings).
 
+Places are compared by their *site* (:func:`site_of`: the date dropped too), since JRDB records
+one site on several days (``gates-ai-lab-2019-02-08`` and ``gates-ai-lab-2019-04-02``).
+
 ``egonemo evaluate`` and ``egonemo benchmark`` compare the places they score with the
 checkpoint's and warn, naming them (:func:`overlap_warning`). The known-place split
 (``test_known``, and the benchmark's Known* in it) is left out of the comparison: its places
@@ -22,6 +25,7 @@ which is how the packaged models got theirs (``egonemo export --training-world``
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
@@ -40,6 +44,13 @@ def place_of(sequence: str) -> str:
     without the final ``_k``."""
     name = sequence.rsplit("/", 1)[-1]
     return name.rsplit("_", 1)[0]
+
+
+def site_of(name: str) -> str:
+    """The site of a place or sequence, its date and take dropped:
+    ``gates-ai-lab-2019-02-08_0`` → ``gates-ai-lab`` (JRDB records a site on several days),
+    ``corridor-03-2026-01-10_1`` → ``corridor-03``."""
+    return re.sub(r"-\d{4}-\d{2}-\d{2}(_\d+)?$", "", name)
 
 
 def synthetic_world(seed: int) -> str:
@@ -105,17 +116,22 @@ def read_training_places(checkpoint: str | Path) -> list[str] | None:
 def trained_places_scored(
     training_places: Sequence[str], world: str, sequences_by_split: Mapping[str, Sequence[str]]
 ) -> dict[str, list[str]]:
-    """Per split (the known-place split left out), the scored places that are training
-    places, sorted; splits without any are left out."""
-    trained = set(training_places)
+    """Per split (the known-place splits left out), the scored places whose site is a training
+    place's, sorted; splits without any are left out."""
+    trained = {_site_key(key) for key in training_places}
     found: dict[str, list[str]] = {}
     for split, sequences in sequences_by_split.items():
         if split in KNOWN_SPLITS:
             continue
-        hits = [key for key in place_keys(world, sequences) if key in trained]
+        hits = [key for key in place_keys(world, sequences) if _site_key(key) in trained]
         if hits:
             found[split] = hits
     return found
+
+
+def _site_key(key: str) -> str:
+    world, _, place = key.rpartition("/")
+    return f"{world}/{site_of(place)}"
 
 
 def overlap_warning(model: str, found: dict[str, list[str]]) -> str | None:

@@ -166,7 +166,7 @@ def test_site_alignment_file(tmp_path: Path) -> None:
 
 
 def test_places_drop_the_date() -> None:
-    from egonemo.benchmark.run import place_of
+    from egonemo.provenance import site_of as place_of
 
     assert place_of("gates-ai-lab-2019-02-08_0") == place_of("gates-ai-lab-2019-04-17_0")
     assert place_of("corridor-03-2026-01-10_1") == "corridor-03"

@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-import torch.nn.functional as F
 
 from egonemo import MoDEstimator
 from egonemo.data.dataset import DatasetConfig, ScanRecordDataset
@@ -27,6 +26,7 @@ from egonemo.model.canonical import (
     band_image,
     canonical_turn,
     wall_angle,
+    wall_angle_torch,
 )
 from egonemo.model.ensemble import RotationEnsembleField, rotate_cloud
 from egonemo.model.network import EgoNeMo
@@ -134,23 +134,6 @@ def test_a_canonical_model_reads_each_scan_in_its_canonical_frame(
     np.testing.assert_allclose(four.angles, [turn + k * math.pi / 2 for k in range(4)], atol=1e-6)
 
 
-def _torch_wall_angle(points: torch.Tensor, grid: BEVGrid) -> float:
-    """The torch form the canonical frame was trained with: the occupancy image, a Sobel
-    convolution, the angles of its gradients (the reference for the compiled pass)."""
-    image = occupancy_image([points], grid, (0.3, 2.0), 0.1).cpu()
-    sobel = torch.tensor([[-1.0, 0.0, 1.0], [-2.0, 0.0, 2.0], [-1.0, 0.0, 1.0]])[None, None]
-    gx = F.conv2d(image, sobel, padding=1)
-    gy = F.conv2d(image, sobel.transpose(-1, -2), padding=1)
-    theta = torch.atan2(gy, gx)
-    weight = gx.square() + gy.square()
-    s = float((weight * torch.sin(4 * theta)).sum())
-    c = float((weight * torch.cos(4 * theta)).sum())
-    if s == 0.0 and c == 0.0:
-        return 0.0
-    angle = math.atan2(s, c) / 4
-    return angle - math.pi / 2 if angle >= math.pi / 4 else angle
-
-
 def _cluttered(seed: int, n: int = 20_000) -> torch.Tensor:
     """A turned room of ``_room`` plus people-sized blobs and scattered clutter."""
     rng = np.random.default_rng(seed)
@@ -195,7 +178,7 @@ def test_the_compiled_pass_is_the_torch_form(make: Callable[[], torch.Tensor]) -
     cloud = make()
     want = occupancy_image([cloud], GRID, BAND_ABOVE_FLOOR_M, FLOOR_QUANTILE)
     np.testing.assert_array_equal(band_image(cloud, GRID), want[0, 0].numpy())
-    assert wall_angle(cloud, GRID) == pytest.approx(_torch_wall_angle(cloud, GRID), abs=1e-6)
+    assert wall_angle(cloud, GRID) == pytest.approx(wall_angle_torch(cloud, GRID), abs=1e-6)
 
 
 @pytest.mark.parametrize(

@@ -341,8 +341,9 @@ def test_scan_scores_moving_samples_apart_with_their_own_field() -> None:
 
 
 def test_ceiling_fits_each_location_in_its_world_frame() -> None:
-    from egonemo.evaluate import ceiling_fields, location_of, moving_world_samples, score_ceiling
+    from egonemo.evaluate import ceiling_fields, moving_world_samples, score_ceiling
     from egonemo.geometry import pose_from_xy_yaw
+    from egonemo.provenance import place_of
 
     rng = np.random.default_rng(0)
     # one place walked eastwards, seen from two scans of two sequences with different poses
@@ -366,7 +367,7 @@ def test_ceiling_fits_each_location_in_its_world_frame() -> None:
     np.testing.assert_allclose(np.cos(heading), 1.0, atol=1e-6)  # eastwards in the world
     assert len(moving_world_samples([recs[0], recs[0]])[1]) == 300  # a record's copy: once
     sites = ceiling_fields(recs)
-    assert list(sites) == [location_of("place-00_0")] == ["place-00"]
+    assert list(sites) == [place_of("place-00_0")] == ["place-00"]
     # A place walked by a single moving sample has nothing to fit: no site map.
     lone = _record([[0.5, 0.5]], [1.3], heading=0.0, pose=np.eye(4), sequence="lone-01_0")
     assert list(ceiling_fields([*recs, lone])) == ["place-00"]

@@ -18,7 +18,6 @@ import dataclasses
 import functools
 import hashlib
 import math
-import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -40,7 +39,7 @@ from egonemo.errors import DataError, EgonemoError
 from egonemo.evaluate import CEILING, FLOOR, split_records, warn_if_trained_here
 from egonemo.field import MoDField
 from egonemo.model.evaluation import NEMO_MAP_LOG_PROB_FLOOR
-from egonemo.provenance import read_training_places
+from egonemo.provenance import read_training_places, site_of
 
 OURS, MOTION = "motion-gs-freq-pni", "motion"
 
@@ -105,13 +104,6 @@ def _known_star(cfg: BenchmarkConfig, raw: Path | None, known: list[ScanRecord])
     if cfg.known_star:
         return [n for n in cfg.known_star if n in names]
     return names if _is_synthetic(raw) else [n for n in JRDB_KNOWN_STAR if n in names]
-
-
-def place_of(sequence: str) -> str:
-    """The place a sequence was recorded at, its date and take dropped:
-    ``gates-ai-lab-2019-02-08_0`` → ``gates-ai-lab`` (JRDB records a place on several days),
-    ``corridor-03-2026-01-10_1`` → ``corridor-03``."""
-    return re.sub(r"-\d{4}-\d{2}-\d{2}(_\d+)?$", "", sequence)
 
 
 def prepare(cfg: BenchmarkConfig) -> Context:
@@ -228,9 +220,9 @@ def needed_runs(cfg: BenchmarkConfig) -> list[RunSpec]:
 def train_all(ctx: Context) -> dict[RunSpec, Path]:
     """Stage 2: every needed run trained (or reused); returns their checkpoints."""
     cfg = ctx.cfg
-    known_places = {place_of(r.sequence) for r in ctx.by_split.get("test_known", [])}
+    known_places = {site_of(r.sequence) for r in ctx.by_split.get("test_known", [])}
     train_names = sorted({r.sequence for r in ctx.train})
-    fewer = tuple(n for n in train_names if place_of(n) in known_places)
+    fewer = tuple(n for n in train_names if site_of(n) in known_places)
     first_half: Path | None = None
     out: dict[RunSpec, Path] = {}
     for spec in needed_runs(cfg):
@@ -359,10 +351,10 @@ def sites(ctx: Context) -> list[Site]:
     tested = sorted({r.sequence for r in records})
     out = []
     if ctx.synthetic:
-        for place in sorted({place_of(n) for n in tested}):
-            train = [r for r in ctx.train if place_of(r.sequence) == place]
+        for place in sorted({site_of(n) for n in tested}):
+            train = [r for r in ctx.train if site_of(r.sequence) == place]
             if train:
-                here = tuple(n for n in tested if place_of(n) == place)
+                here = tuple(n for n in tested if site_of(n) == place)
                 out.append(Site(place, here, *moving_world_samples(train, 0.0)))
         return out
     missing = [n for n in tested if n not in ctx.alignment]

@@ -25,7 +25,6 @@ from egonemo.evaluate import (
     FLOOR,
     SplitScore,
     fit_floor,
-    location_of,
     moving_world_samples,
     score_ceiling,
     score_scans,
@@ -33,6 +32,7 @@ from egonemo.evaluate import (
 )
 from egonemo.field import MoDField
 from egonemo.model.evaluation import paper_nll
+from egonemo.provenance import place_of
 from egonemo.yardsticks import MOVING_MIN_SPEED_MPS, BaseFrameView, gap_closed
 
 HEADING_STD_RAD = math.radians(20.0)
@@ -247,7 +247,7 @@ def site_samples(
     """Per place, the distinct motion samples of its training records (world frame)."""
     by_place: dict[str, list[ScanRecord]] = {}
     for r in train:
-        by_place.setdefault(location_of(r.sequence), []).append(r)
+        by_place.setdefault(place_of(r.sequence), []).append(r)
     return {p: moving_world_samples(recs, 0.0) for p, recs in sorted(by_place.items())}
 
 

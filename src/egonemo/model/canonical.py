@@ -70,6 +70,29 @@ def canonical_turn(points: Tensor, grid: BEVGrid) -> float:
     return math.pi / 4 - wall_angle(points, grid)
 
 
+def wall_angle_torch(points: Tensor, grid: BEVGrid) -> float:
+    """:func:`wall_angle` in the torch form the canonical frame was trained with: the occupancy
+    image of :func:`~egonemo.model.occupancy.occupancy_image`, a Sobel convolution and the
+    quadrupled-angle mean of its gradients. About 10× slower; kept as the reference that the
+    compiled pass is tested and benchmarked against."""
+    import torch.nn.functional as F
+
+    from egonemo.model.occupancy import occupancy_image
+
+    image = occupancy_image([points], grid, BAND_ABOVE_FLOOR_M, FLOOR_QUANTILE).cpu()
+    sobel = torch.tensor([[-1.0, 0.0, 1.0], [-2.0, 0.0, 2.0], [-1.0, 0.0, 1.0]])[None, None]
+    gx = F.conv2d(image, sobel, padding=1)
+    gy = F.conv2d(image, sobel.transpose(-1, -2), padding=1)
+    theta = torch.atan2(gy, gx)
+    weight = gx.square() + gy.square()
+    s = float((weight * torch.sin(4 * theta)).sum())
+    c = float((weight * torch.cos(4 * theta)).sum())
+    if s == 0.0 and c == 0.0:
+        return 0.0
+    angle = math.atan2(s, c) / 4
+    return angle - math.pi / 2 if angle >= math.pi / 4 else angle
+
+
 def band_image(points: Tensor, grid: BEVGrid) -> np.ndarray:
     """The wall band's binary image ``(H, W)`` uint8 of a cloud ``(N, ≥3)``, indexed ``[iy, ix]``:
     :func:`~egonemo.model.occupancy.occupancy_image` of the cloud with the band and floor

@@ -9,16 +9,24 @@ import pytest
 import torch
 from scipy import stats
 
+from egonemo.field import mixture_log_prob
 from egonemo.geometry import pose_from_xy_yaw
 from egonemo.mixture import SWGMM
 from egonemo.yardsticks import (
+    RELIABILITY_BINS,
     BaseFrameView,
     SpeedFloor,
+    Symmetrised,
     aligned_flow,
+    field_heading_log_prob,
     fit_cell_map,
     fit_mixtures,
     gap_closed,
+    heading_hdr_mass,
+    heading_log_prob,
     heading_spread_deg,
+    reliability,
+    symmetrised_mixture,
 )
 
 
@@ -152,3 +160,104 @@ def test_mixture_fits_grouped_by_size_equal_one_padded_fit() -> None:
         torch.testing.assert_close(getattr(grouped, name), getattr(single, name), rtol=0, atol=1e-9)
     # and the fit is a fit: the largest set's mean speed is near its samples' mean
     assert abs(float((grouped.weights[5] * grouped.mean_speed[5]).sum()) - speed[:, 5].mean()) < 0.1
+
+
+# ------------------------------------------------------------------ sense and calibration
+
+
+def _one(speed: float, heading: float, std_s: float, std_a: float, rho: float = 0.0) -> SWGMM:
+    cov = [[std_s**2, rho * std_s * std_a], [rho * std_s * std_a, std_a**2]]
+    return SWGMM([[1.0]], [[speed]], [[heading]], [[cov]])
+
+
+def test_heading_marginal_integrates_the_joint_over_speed() -> None:
+    """The heading marginal equals the joint density summed over a fine speed grid (numeric
+    integration of the correlated, semi-wrapped mixture), and integrates to one over 2π."""
+    two = SWGMM(
+        [[0.7, 0.3]],
+        [[1.2, 0.6]],
+        [[0.3, 4.0]],
+        [[[[0.04, 0.03], [0.03, 0.5]], [[0.09, -0.05], [-0.05, 1.2]]]],
+    )
+    headings = np.linspace(0.0, 2 * math.pi, 13)[:-1]
+    speeds = np.linspace(-4.0, 6.0, 20001)
+    flat = two.expand(len(headings)).reshape(len(headings), 1)  # (12, 1): one per heading
+    joint = mixture_log_prob(flat, speeds[None, :], headings[:, None])  # (12, speeds)
+    numeric = np.log(np.exp(joint).sum(axis=1) * (speeds[1] - speeds[0]))
+    np.testing.assert_allclose(
+        heading_log_prob(two, headings[None, :]).reshape(-1), numeric, atol=1e-6
+    )
+    grid = np.linspace(0.0, 2 * math.pi, 4001)
+    total = np.exp(heading_log_prob(two, grid[None, :])).reshape(-1)[:-1].sum() * (
+        grid[1] - grid[0]
+    )
+    assert total == pytest.approx(1.0, abs=1e-3)
+
+
+def test_symmetrised_mixture_splits_every_mode_with_its_reverse() -> None:
+    mix = _one(1.1, 0.5, 0.2, 0.3, rho=0.4)
+    sym = symmetrised_mixture(mix)
+    np.testing.assert_allclose(sym.weights.numpy(), [[0.5, 0.5]])
+    np.testing.assert_allclose(sym.mean_heading.numpy(), [[0.5, 0.5 + math.pi]])
+    np.testing.assert_allclose(sym.mean_speed.numpy(), [[1.1, 1.1]])
+    np.testing.assert_allclose(sym.rho.numpy(), [[0.4, 0.4]], rtol=1e-6)
+    # density at (s, θ) and at (s, θ + π) are equal, and each half the original's
+    for s, a in ((1.0, 0.7), (1.3, 3.0)):
+        here = float(mixture_log_prob(sym, [s], [a])[0])
+        there = float(mixture_log_prob(sym, [s], [a + math.pi])[0])
+        assert here == pytest.approx(there, abs=1e-9)
+        both = np.exp(mixture_log_prob(mix, [s], [a])[0]) + np.exp(
+            mixture_log_prob(mix, [s], [a + math.pi])[0]
+        )
+        assert np.exp(here) == pytest.approx(0.5 * both, rel=1e-9)
+
+
+def test_heading_mass_of_a_narrow_mode_is_its_two_sided_normal_tail() -> None:
+    """For one narrow heading mode (σ = 10°), the mass of the headings more probable than one
+    k σ off the mean is the normal's 2Φ(k) − 1: 0 at the mean, 0.5 at 0.674 σ, 0.9 at 1.645 σ."""
+    sd = math.radians(10.0)
+    mix = _one(1.0, 2.0, 0.2, sd).expand(4)
+    ks = np.array([0.0, 0.6745, 1.6449, 3.0])
+    mass = heading_hdr_mass(mix, 2.0 + ks * sd * np.array([1, -1, 1, -1]))
+    np.testing.assert_allclose(mass, 2 * stats.norm.cdf(ks) - 1, atol=3e-3)
+
+
+def test_calibrated_samples_have_uniform_masses_and_overconfident_ones_do_not() -> None:
+    """Headings drawn from the predicted mixture fill its 50 % and 90 % regions 50 % and 90 %
+    of the time; the same prediction with its mode turned the wrong way covers almost none."""
+    rng = np.random.default_rng(0)
+    n = 4000
+    mean = rng.uniform(0, 2 * math.pi, n)
+    sd = math.radians(30.0)
+    heading = (mean + rng.normal(0, sd, n)) % (2 * math.pi)
+    mixes = SWGMM(
+        np.ones((n, 1)),
+        np.ones((n, 1)),
+        mean[:, None],
+        np.tile(np.diag([0.04, sd**2]), (n, 1, 1, 1)),
+    )
+    counts = np.histogram(heading_hdr_mass(mixes, heading), bins=RELIABILITY_BINS, range=(0, 1))[0]
+    levels, shares = reliability(counts)
+    assert levels[9] == pytest.approx(0.5) and levels[17] == pytest.approx(0.9)
+    assert shares[9] == pytest.approx(0.5, abs=0.03) and shares[17] == pytest.approx(0.9, abs=0.02)
+    wrong = heading_hdr_mass(mixes, (heading + math.pi) % (2 * math.pi))
+    assert np.mean(wrong <= 0.9) < 0.01
+
+
+def test_reliability_by_hand() -> None:
+    levels, shares = reliability([1, 0, 3, 4])
+    np.testing.assert_allclose(levels, [0.25, 0.5, 0.75, 1.0])
+    np.testing.assert_allclose(shares, [0.125, 0.125, 0.5, 1.0])
+
+
+def test_the_floor_has_a_uniform_heading_marginal_and_nothing_to_split() -> None:
+    floor = SpeedFloor(1.2, 0.3)
+    xy = np.zeros((3, 2))
+    np.testing.assert_allclose(
+        field_heading_log_prob(floor, xy, [0.0, 1.0, 5.0]), -math.log(2 * math.pi)
+    )
+    sym = Symmetrised(floor)
+    np.testing.assert_allclose(
+        sym.log_prob(xy, [1.0, 1.2, 2.0], [0.0, 2.0, 4.0]),
+        floor.log_prob(xy, [1.0, 1.2, 2.0], [0.0, 2.0, 4.0]),
+    )

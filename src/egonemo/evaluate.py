@@ -32,17 +32,22 @@ from egonemo.errors import EgonemoError
 from egonemo.field import MoDField
 from egonemo.geometry import wrap_angle
 from egonemo.model.ensemble import rotation_angles
-from egonemo.model.evaluation import PaperNLL, paper_nll
+from egonemo.model.evaluation import PaperNLL, cell_averaged_nll, paper_nll
 from egonemo.provenance import place_of
 from egonemo.yardsticks import (
     MOVING_MIN_SPEED_MPS,
+    RELIABILITY_BINS,
     BaseFrameView,
     CellMap,
     SpeedFloor,
+    Symmetrised,
     aligned_flow,
+    field_heading_log_prob,
     fit_cell_map,
     gap_closed,
+    heading_hdr_mass,
     heading_spread_deg,
+    reliability,
 )
 
 
@@ -64,6 +69,16 @@ class ScanScore(NamedTuple):
     """Median of that std over the moving samples where the true flow is aligned
     (:func:`~egonemo.yardsticks.aligned_flow`; NaN where the scan has none)."""
     num_aligned: int = 0
+    nll_heading_moving: float = math.nan
+    """Cell-averaged NLL of the moving samples' headings under the heading marginal (against
+    a uniform heading's ln 2π = 1.84)."""
+    nll_flipped_moving: float = math.nan
+    """The moving NLL with every heading turned by π (the flip test)."""
+    nll_symmetrised_moving: float = math.nan
+    """The moving NLL of the field read symmetrised (each mode split with its reverse)."""
+    heading_mass_counts: tuple[int, ...] = ()
+    """Moving samples per bin of their heading mass (:func:`~egonemo.yardsticks.heading_hdr_mass`,
+    :data:`~egonemo.yardsticks.RELIABILITY_BINS` bins of [0, 1]; empty for a uniform heading)."""
 
 
 class SplitScore(NamedTuple):
@@ -93,6 +108,18 @@ class SplitScore(NamedTuple):
     """Median over scans of each scan's median heading std at moving samples where the true
     flow is aligned (the target for a model that learns direction: ≤ 45°)."""
     num_aligned: int = 0
+    nll_heading_moving: float = math.nan
+    """Mean over scans of the heading-marginal NLL of moving samples (uniform: ln 2π)."""
+    nll_flipped_moving: float = math.nan
+    """Mean over scans of the moving NLL with every heading turned by π."""
+    nll_symmetrised_moving: float = math.nan
+    """Mean over scans of the moving NLL of the symmetrised field."""
+    heading_cover_50: float = math.nan
+    """Share of the moving samples inside the predicted central 50 % heading region (pooled)."""
+    heading_cover_90: float = math.nan
+    """The same for the 90 % region."""
+    heading_mass_counts: tuple[int, ...] = ()
+    """Pooled counts of the moving samples' heading masses (the reliability plot's data)."""
 
 
 FLOOR = "floor: speed prior × uniform heading"
@@ -137,10 +164,18 @@ def score_scans(
         central = moving[in_central_region(rec.sample_xy[moving])]
         fast: PaperNLL | None = None
         spread = aligned_spread = math.nan
+        sense = Sense()
         aligned = np.zeros(0, dtype=bool)
         if len(central):
             mover = moving_field_of(rec) if moving_field_of is not None else field
             fast = nll(mover, central)
+            sense = sense_and_calibration(
+                mover,
+                rec.sample_xy[central],
+                rec.sample_speed_mps[central],
+                rec.sample_heading_rad[central],
+                floor_log_prob,
+            )
             spreads = heading_spread_deg(mover.query(rec.sample_xy[central]))
             spread = float(np.mean(spreads))
             aligned = aligned_flow(rec.sample_xy[central], rec.sample_heading_rad[central])
@@ -161,9 +196,48 @@ def score_scans(
                 spread,
                 aligned_spread,
                 int(aligned.sum()),
+                *sense,
             )
         )
     return scores
+
+
+class Sense(NamedTuple):
+    """How much of a field's heading is sense and how well calibrated, on some samples."""
+
+    nll_heading: float = math.nan
+    nll_flipped: float = math.nan
+    nll_symmetrised: float = math.nan
+    heading_mass_counts: tuple[int, ...] = ()
+
+
+def sense_and_calibration(
+    field: MoDField,
+    xy: np.ndarray,
+    speed_mps: np.ndarray,
+    heading_rad: np.ndarray,
+    floor_log_prob: float | None = None,
+) -> Sense:
+    """The heading-marginal NLL, the flip test, the symmetrised NLL (all cell-averaged as the
+    paper's NLL) and the counts of heading masses of samples at ``xy`` (N, 2)."""
+
+    def cell(log_p: np.ndarray) -> float:
+        if floor_log_prob is not None:
+            log_p = np.maximum(log_p, floor_log_prob)
+        return cell_averaged_nll(xy, -log_p).value
+
+    flipped = wrap_angle(heading_rad + math.pi)
+    counts: tuple[int, ...] = ()
+    if not getattr(field, "uniform_heading", False):
+        mass = heading_hdr_mass(field.query(xy), heading_rad)
+        hist = np.histogram(mass, bins=RELIABILITY_BINS, range=(0.0, 1.0))[0]
+        counts = tuple(int(c) for c in hist)
+    return Sense(
+        cell(field_heading_log_prob(field, xy, heading_rad)),
+        cell(np.asarray(field.log_prob(xy, speed_mps, flipped))),
+        cell(np.asarray(Symmetrised(field).log_prob(xy, speed_mps, heading_rad))),
+        counts,
+    )
 
 
 def in_central_region(xy: np.ndarray, region_m: float = 10.0) -> np.ndarray:
@@ -192,6 +266,11 @@ def summarize(method: str, split: str, scores: list[ScanScore]) -> SplitScore:
         a = column(name)
         return float(np.median(a)) if len(a) else math.nan
 
+    hist = np.zeros(RELIABILITY_BINS, dtype=np.int64)
+    for sc in scores:
+        if sc.heading_mass_counts:
+            hist += np.asarray(sc.heading_mass_counts, dtype=np.int64)
+    _, cover = reliability(hist)
     return SplitScore(
         method,
         split,
@@ -208,6 +287,12 @@ def summarize(method: str, split: str, scores: list[ScanScore]) -> SplitScore:
         num_moving=int(sum(s.num_moving for s in scores)),
         heading_std_aligned_deg=median("heading_std_aligned_deg"),
         num_aligned=int(sum(s.num_aligned for s in scores)),
+        nll_heading_moving=mean("nll_heading_moving"),
+        nll_flipped_moving=mean("nll_flipped_moving"),
+        nll_symmetrised_moving=mean("nll_symmetrised_moving"),
+        heading_cover_50=float(cover[RELIABILITY_BINS // 2 - 1]),
+        heading_cover_90=float(cover[round(0.9 * RELIABILITY_BINS) - 1]),
+        heading_mass_counts=tuple(int(c) for c in hist) if hist.any() else (),
     )
 
 
@@ -269,16 +354,95 @@ def format_table(rows: list[SplitScore]) -> str:
     return "\n".join(lines)
 
 
+SENSE_HEADER = (
+    "split",
+    "method",
+    "moving NLL",
+    f"heading marginal (uniform {math.log(2 * math.pi):.2f})",
+    "headings turned by π",
+    "symmetrised",
+    "in 50 % / 90 % heading region",
+)
+
+
+def sense_cells(r: SplitScore) -> list[str]:
+    """One row of the sense-and-calibration table (:data:`SENSE_HEADER`), as text."""
+    cover = (
+        "–"
+        if not math.isfinite(r.heading_cover_50)
+        else f"{r.heading_cover_50:.0%} / {r.heading_cover_90:.0%}"
+    )
+    return [
+        r.split,
+        r.method,
+        _fmt(r.nll_moving),
+        _fmt(r.nll_heading_moving),
+        _fmt(r.nll_flipped_moving),
+        _fmt(r.nll_symmetrised_moving),
+        cover,
+    ]
+
+
+def format_sense_table(rows: list[SplitScore]) -> str:
+    """Sense apart from axis, and calibration, of moving samples: a Markdown table.
+
+    A model whose heading marginal is not below the uniform's has learnt no direction; one
+    whose turned-by-π NLL is near its own has learnt an axis, not a sense; one worse than its
+    own symmetrised reading asserts a sense that the samples do not have. A calibrated model
+    covers 50 % and 90 %.
+    """
+    lines = ["| " + " | ".join(SENSE_HEADER) + " |", "|" + "---|" * len(SENSE_HEADER)]
+    lines += ["| " + " | ".join(sense_cells(r)) + " |" for r in rows if r.num_moving]
+    return "\n".join(lines)
+
+
 def write_csv(path: Path, rows: list[SplitScore]) -> None:
-    """One row per (method, split), written atomically."""
+    """One row per (method, split), written atomically (counts space-separated)."""
     import io
 
     buffer = io.StringIO()
     writer = csv.writer(buffer)
     writer.writerow(SplitScore._fields)
     for r in rows:
-        writer.writerow(r)
+        writer.writerow(" ".join(map(str, v)) if isinstance(v, tuple) else v for v in r)
     atomic_write_text(path, buffer.getvalue())
+
+
+def read_csv(path: str | Path) -> list[SplitScore]:
+    """The rows of a table written by :func:`write_csv` (``egonemo evaluate --out``)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise EgonemoError(f"{path}: cannot read ({exc.strerror})") from exc
+    reader = csv.DictReader(text.splitlines())
+    defaults = SplitScore._field_defaults
+    rows = []
+    for n, raw in enumerate(reader, start=2):
+        values: dict[str, Any] = {}
+        try:
+            for name in SplitScore._fields:
+                if name not in raw or raw[name] is None:
+                    if name in defaults:
+                        continue
+                    raise KeyError(name)
+                cell = raw[name]
+                kind = SplitScore.__annotations__[name]
+                if name in ("method", "split"):
+                    values[name] = cell
+                elif "tuple" in str(kind):
+                    values[name] = tuple(int(c) for c in cell.split())
+                elif kind in ("int", int):
+                    values[name] = int(cell)
+                else:
+                    values[name] = float(cell)
+        except (KeyError, ValueError) as exc:
+            raise EgonemoError(
+                f"{path}, line {n}: expected a table written by egonemo evaluate --out "
+                f"(column {exc} missing or not a number)"
+            ) from exc
+        rows.append(SplitScore(**values))
+    return rows
 
 
 def split_records(cache: str | Path, split: str) -> list[ScanRecord]:

@@ -514,3 +514,30 @@ def plot_training_curves(
     if title:
         ax.set_title(title)
     return ax
+
+
+def plot_reliability(ax: Axes, rows: list[tuple[str, tuple[int, ...]]]) -> Axes:
+    """Heading calibration: for each ``(label, counts)`` of heading masses
+    (:func:`egonemo.yardsticks.reliability`), the share of moving samples inside the predicted
+    central α region against α. On the diagonal: calibrated; below it: overconfident (the
+    regions are too narrow or point the wrong way); above: underconfident."""
+    from egonemo.yardsticks import reliability
+
+    ax.plot([0, 1], [0, 1], color="0.6", lw=1, ls="--", label="calibrated")
+    for label, counts in rows:
+        levels, shares = reliability(counts)
+        ax.plot(
+            np.concatenate([[0.0], levels]),
+            np.concatenate([[0.0], shares]),
+            marker=".",
+            label=label,
+        )
+    for level in (0.5, 0.9):
+        ax.axvline(level, color="0.85", lw=0.8, zorder=0)
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("nominal mass of the central heading region α")
+    ax.set_ylabel("share of moving samples inside it")
+    ax.legend(fontsize=8, loc="upper left")
+    return ax

@@ -12,6 +12,16 @@ samples, scored beside all samples. :func:`heading_spread_deg` is the weight-ave
 standard deviation of a field's mixtures, the plainest sign of a motion head that has learnt
 no direction (it stays near the ~104° of a uniform heading, or above).
 
+**Sense apart from axis, and calibration.** A model can read the *axis* of motion from a
+scan (a corridor runs east–west) and still assert the wrong *sense*. :func:`heading_log_prob`
+is a mixture's heading marginal (scored against a uniform heading's ln 2π); the flip test
+scores every heading turned by π; :class:`Symmetrised` splits every mode half-and-half with
+its reverse (the trivial remedy for a wrong sense: what is left of a model's gain then is
+axis). :func:`heading_hdr_mass` places each sample in its predicted heading distribution (the
+mass of the headings more probable than its own): a calibrated model puts 50 % of samples
+inside its central 50 % region and 90 % inside its 90 % region, and the masses are uniform
+(the reliability plot of :func:`reliability`).
+
 The cell fits maximise the likelihood by Adam through :meth:`SWGMM.from_raw`, batched over
 all cells at once (as :func:`egonemo.reference.fit_swgmm` does for one mixture: EM for a
 correlated wrapped mixture has no closed M-step for ρ).
@@ -40,11 +50,17 @@ UNIFORM_HEADING_STD_RAD = 2.0 * math.pi / math.sqrt(12.0)
 class SpeedFloor:
     """The floor: a Gaussian over speed × a uniform heading, the same at every position.
 
+    Its heading is exactly uniform (:attr:`uniform_heading`): its heading marginal is −ln 2π,
+    turning or symmetrising its headings changes nothing, and it has no heading interval to
+    calibrate.
+
     ``log_prob`` is exact: ``log N(speed; μ, σ) − log 2π``. A uniform heading has no mode to
     sharpen, so the fixed-heading-std variant (``heading_std_rad``) scores the same.
     ``query`` returns a one-component mixture with the heading std of a uniform heading, for
     plots and the predictor.
     """
+
+    uniform_heading = True
 
     def __init__(self, mean_speed_mps: float, std_speed_mps: float) -> None:
         if not std_speed_mps > 0 or not math.isfinite(mean_speed_mps):
@@ -418,3 +434,123 @@ def gap_closed(value: float, floor: float, ceiling: float) -> float:
     """Share of the floor→ceiling gap closed by an NLL ``value`` (1: at the ceiling)."""
     gap = floor - ceiling
     return (floor - value) / gap if gap > 0 else math.nan
+
+
+# --------------------------------------------------------------------------- sense and calibration
+
+#: Heading bins over [0, 2π) on which :func:`heading_hdr_mass` integrates (0.5° each).
+HDR_BINS = 720
+#: Bins of the heading masses kept for the reliability plot (each 5 % wide).
+RELIABILITY_BINS = 20
+
+
+def heading_log_prob(mixture: SWGMM, heading_rad: npt.ArrayLike) -> np.ndarray:
+    """``(...)`` log density of headings under each mixture's heading marginal (speed summed
+    out): ``Σ_k w_k Σ_l N(θ − μ_k + 2πl; 0, σ_θk²)`` over the mixture's windings ``l``.
+
+    Headings broadcast against the batch shape (``(..., B)`` against a mixture reshaped to
+    ``(..., 1)`` evaluates B headings each).
+    """
+    with torch.no_grad():
+        m = mixture.to(dtype=torch.float64)
+        a = torch.as_tensor(np.asarray(heading_rad, dtype=np.float64))[..., None]
+        d = torch.remainder(a - m.mean_heading + math.pi, 2 * math.pi) - math.pi
+        shifts = 2 * math.pi * torch.tensor(m.windings, dtype=torch.float64)
+        d = d[..., None] + shifts  # (..., K, W)
+        std = m.std_heading[..., None]
+        log_n = -0.5 * (d / std) ** 2 - torch.log(std) - 0.5 * math.log(2 * math.pi)
+        joint = (m.log_weights[..., None] + log_n).flatten(-2)
+        return np.asarray(torch.logsumexp(joint, dim=-1).numpy(), dtype=float)
+
+
+def symmetrised_mixture(mixture: SWGMM) -> SWGMM:
+    """Every component split half-and-half with its reverse (heading + π, the same speed and
+    covariance): ``(..., 2K)``, a mixture that keeps the axis and gives up the sense."""
+    half = mixture.log_weights - math.log(2.0)
+    return SWGMM.from_parameters(
+        torch.cat([half, half], -1),
+        torch.cat([mixture.mean_speed, mixture.mean_speed], -1),
+        torch.cat([mixture.mean_heading, mixture.mean_heading + math.pi], -1),
+        torch.cat([mixture.std_speed, mixture.std_speed], -1),
+        torch.cat([mixture.std_heading, mixture.std_heading], -1),
+        torch.cat([mixture.rho, mixture.rho], -1),
+        windings=mixture.windings,
+    )
+
+
+class Symmetrised:
+    """A field read symmetrised (:func:`symmetrised_mixture` at every position)."""
+
+    def __init__(self, field: MoDField) -> None:
+        self.field = field
+        self.uniform_heading = bool(getattr(field, "uniform_heading", False))
+
+    def query(self, xy: npt.ArrayLike) -> SWGMM:
+        return symmetrised_mixture(self.field.query(xy))
+
+    def log_prob(
+        self,
+        xy: npt.ArrayLike,
+        speed: npt.ArrayLike,
+        heading: npt.ArrayLike,
+        heading_std_rad: float | None = None,
+    ) -> np.ndarray:
+        check_query_shapes(xy, speed, heading)
+        if self.uniform_heading:  # nothing to split: exact
+            return self.field.log_prob(xy, speed, heading, heading_std_rad)
+        return mixture_log_prob(self.query(xy), speed, heading, heading_std_rad)
+
+    def contains(self, xy: npt.ArrayLike) -> np.ndarray:
+        return self.field.contains(xy)
+
+
+def field_heading_log_prob(
+    field: MoDField, xy: npt.ArrayLike, heading: npt.ArrayLike
+) -> np.ndarray:
+    """``(M,)`` a field's heading-marginal log density at ``xy (M, 2)`` (−ln 2π for a uniform
+    heading, exactly)."""
+    h = np.asarray(heading, dtype=float).reshape(-1)
+    if getattr(field, "uniform_heading", False):
+        return np.full(h.shape, -math.log(2 * math.pi))
+    return heading_log_prob(field.query(xy), h)
+
+
+def heading_hdr_mass(
+    mixture: SWGMM, heading_rad: npt.ArrayLike, bins: int = HDR_BINS
+) -> np.ndarray:
+    """``(M,)`` for each sample, the predicted mass of the headings more probable than its own.
+
+    The sample lies inside the mixture's central (highest-density) α region of heading exactly
+    when this is ≤ α. The heading marginal is integrated on ``bins`` cells over [0, 2π) and
+    normalised there; ties (a flat density) count half, so a flat prediction places samples at
+    0.5 on average instead of claiming them all.
+    """
+    h = np.asarray(heading_rad, dtype=float).reshape(-1)
+    if len(h) == 0:
+        return np.zeros(0)
+    grid = (np.arange(bins) + 0.5) * (2 * math.pi / bins)
+    flat = mixture.reshape(len(h), 1)
+    out = np.empty(len(h))
+    chunk = max(1, 200_000 // (bins * max(1, mixture.num_components)))
+    for start in range(0, len(h), chunk):
+        part = flat[start : start + chunk]
+        log_grid = heading_log_prob(part, grid[None, :])  # (m, bins)
+        log_here = heading_log_prob(part.reshape(-1), h[start : start + chunk])  # (m,)
+        p = np.exp(log_grid - log_grid.max(axis=1, keepdims=True))
+        here = np.exp(log_here - log_grid.max(axis=1))[:, None]
+        total = p.sum(axis=1)
+        tol = 1e-9 * p.max(axis=1, keepdims=True)
+        above = np.where(p > here + tol, p, 0.0).sum(axis=1)
+        tie = np.where(np.abs(p - here) <= tol, p, 0.0).sum(axis=1)
+        out[start : start + chunk] = (above + 0.5 * tie) / total
+    return np.clip(out, 0.0, 1.0)
+
+
+def reliability(counts: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """From counts of heading masses in :data:`RELIABILITY_BINS` equal bins of [0, 1]: the
+    nominal levels α (bin edges 0.05 … 1) and the share of samples inside each α region."""
+    c = np.asarray(counts, dtype=float).reshape(-1)
+    levels = np.arange(1, len(c) + 1) / len(c)
+    total = c.sum()
+    shares = np.cumsum(c) / total if total > 0 else np.full(len(c), math.nan)
+    return levels, shares

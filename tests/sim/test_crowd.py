@@ -12,6 +12,7 @@ import shapely
 from egonemo.sim.behaviour import weidmann_speed_ratio
 from egonemo.sim.crowd import (
     DWELL,
+    FIXED_TRAFFIC,
     PAUSE,
     SIT,
     STAND,
@@ -20,6 +21,8 @@ from egonemo.sim.crowd import (
     BurstConfig,
     Crowd,
     CrowdConfig,
+    TrafficConfig,
+    draw_direction,
     draw_style,
 )
 from egonemo.sim.layouts import FAMILIES, Entrance, Layout, make_layout
@@ -67,12 +70,16 @@ def _run(
     seed: int = 0,
     max_walkers: int = 160,
     activities: ActivityConfig | None = None,
+    traffic: TrafficConfig = FIXED_TRAFFIC,
 ) -> np.ndarray:
     cfg = CrowdConfig(
         density_range_per_m2=(density, density),
         max_walkers=max_walkers,
         warmup_s=0.0,
         activities=activities or ActivityConfig(),
+        keep_side="right",
+        style_noise=0.15,
+        traffic=traffic,
     )
     return _record(_crowd(layout, cfg, seed), steps)
 
@@ -266,7 +273,7 @@ def test_a_lecture_ends() -> None:
     layout = make_layout("classroom", np.random.default_rng(0))
     bursts = BurstConfig(lecture_prob=1.0, exodus_prob=1.0, start_range_s=(5.0, 5.0))
     act = ActivityConfig(lecture_seated_fraction_range=(0.9, 0.9))
-    cfg = CrowdConfig(warmup_s=0.0, bursts=bursts, activities=act)
+    cfg = CrowdConfig(warmup_s=0.0, bursts=bursts, activities=act, traffic=FIXED_TRAFFIC)
     crowd = _crowd(layout, cfg)
     assert crowd.burst is not None and crowd.burst.entrance == -1
     seated = [np.count_nonzero(crowd.active & (crowd.mode == SIT))]
@@ -322,3 +329,62 @@ def test_people_keep_away_from_the_robot() -> None:
     closest = np.hypot(rows[:, X], rows[:, Y])
     assert len(rows) > 1000
     assert closest.min() > 0.45  # robot 0.45 m + body 0.25 m apart, squeezed to 0.45 at most
+
+
+def test_direction_of_traffic_tilts_arrivals_against_departures() -> None:
+    """Per recording, entrance e's share of arrivals × exp(z_e), of departures × exp(−z_e):
+    by hand from the drawn tilt; a fixed direction and no tilt draw no number at all."""
+    layout = make_layout("corridor", np.random.default_rng(1))
+    cfg = CrowdConfig(traffic=TrafficConfig(direction_tilt_sigma=0.5))
+    crowd = _crowd(layout, cfg, seed=4)
+    w = crowd.style.entrance_weights
+    # arrivals ∝ w e^z and departures ∝ w e^−z, so arrivals × departures ∝ w²
+    product = crowd.arrival_weights * crowd.exit_weights / w**2
+    np.testing.assert_allclose(product, product[0], rtol=1e-9)
+    z = 0.5 * np.log(crowd.arrival_weights / crowd.exit_weights)
+    z -= z.mean()
+    assert np.ptp(z) > 0.05  # a tilt was drawn
+    assert crowd.direction in ("entering", "leaving", "both")
+    rng = np.random.default_rng(0)
+    state = rng.bit_generator.state
+    assert draw_direction(3, FIXED_TRAFFIC, rng) == ("both", pytest.approx(np.zeros(3)))
+    assert rng.bit_generator.state == state
+
+
+def test_a_room_being_left_empties_and_one_being_entered_fills() -> None:
+    """Over the same 40 s of a café, a recording drawn as ``leaving`` starts with more people
+    seated and ends with fewer than one drawn as ``entering`` (mean over three seeds)."""
+    layout = make_layout("cafe", np.random.default_rng(3))
+    change = {}
+    for direction, weights in (("entering", (1.0, 0.0, 0.0)), ("leaving", (0.0, 1.0, 0.0))):
+        deltas = []
+        for seed in range(3):
+            traffic = TrafficConfig(direction_weights=weights, shuttle_share_range=(0.0, 0.0))
+            cfg = CrowdConfig(warmup_s=0.0, traffic=traffic)
+            crowd = _crowd(layout, cfg, seed)
+            assert crowd.direction == direction
+            start = np.count_nonzero(crowd.active & (crowd.mode == SIT))
+            for _ in range(40 * 15):
+                crowd.step(DT, FAR, np.zeros(2))
+            deltas.append(np.count_nonzero(crowd.active & (crowd.mode == SIT)) - start)
+        change[direction] = float(np.mean(deltas))
+    assert change["leaving"] < 0 < change["entering"], change
+
+
+def test_people_walk_between_the_spots_of_a_lab_and_back() -> None:
+    """With a shuttle share of 1, who leaves a spot in a lab walks to another spot of it
+    (half of them back to the one before); with 0, nobody does."""
+    layout = make_layout("lab", np.random.default_rng(2))
+    trips = {}
+    for share in (0.0, 1.0):
+        traffic = TrafficConfig(
+            shuttle_share_range=(share, share), direction_weights=(0.0, 0.0, 1.0)
+        )
+        crowd = _crowd(layout, CrowdConfig(warmup_s=0.0, traffic=traffic), seed=1)
+        assert crowd.style.shuttle_share == share
+        legs = 0
+        for _ in range(45 * 15):
+            crowd.step(DT, FAR, np.zeros(2))
+            legs = max(legs, int(np.count_nonzero(crowd.active & crowd.shuttling)))
+        trips[share] = legs
+    assert trips[0.0] == 0 and trips[1.0] >= 3, trips

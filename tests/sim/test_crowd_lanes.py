@@ -1,4 +1,4 @@
-"""One traffic convention per world: lanes, sidesteps, and flows that recordings agree on."""
+"""Traffic conventions: lanes, sidesteps, who follows them, and flows that recordings agree on."""
 
 from __future__ import annotations
 
@@ -8,7 +8,15 @@ import numpy as np
 import pytest
 import shapely
 
-from egonemo.sim.crowd import WALK, ActivityConfig, Crowd, CrowdConfig, draw_style
+from egonemo.sim.crowd import (
+    FIXED_TRAFFIC,
+    WALK,
+    ActivityConfig,
+    Crowd,
+    CrowdConfig,
+    TrafficConfig,
+    draw_style,
+)
 from egonemo.sim.layouts import Entrance, Layout, make_layout
 from egonemo.sim.navigation import build_grid
 
@@ -66,6 +74,7 @@ def test_lanes_form_in_a_two_way_corridor(keep_side: str, east_on_south: float) 
         keep_side=keep_side,  # type: ignore[arg-type]
         warmup_s=0.0,
         activities=ActivityConfig(group_share=0.0, pause_rate_per_min=0.0),
+        traffic=FIXED_TRAFFIC,
     )
     shares = []
     for seed in range(4):
@@ -93,6 +102,7 @@ def test_oncoming_walkers_pass_on_their_keep_side(keep_side: str, sign: float) -
         keep_side=keep_side,  # type: ignore[arg-type]
         warmup_s=0.0,
         style_noise=0.0,
+        traffic=FIXED_TRAFFIC,
         activities=ActivityConfig(
             seated_fraction_range=(0.0, 0.0),
             spot_fraction_range=(0.0, 0.0),
@@ -147,12 +157,15 @@ def test_weighted_cosine_by_hand() -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("family", ["corridor", "junction", "sidewalk", "crossing"])
-def test_two_recordings_of_a_place_agree_on_which_way_people_walk(family: str) -> None:
-    """Per 1 m cell, the mean velocity of moving people in two 60 s recordings of one layout:
-    weighted cosine Σ m1·m2 / Σ |m1||m2| ≥ 0.8, averaged over three layouts. The two
-    recordings even draw their destination weights apart (two places built alike), so what
-    they agree on comes from the layout and the convention, not from a per-place draw."""
-    cfg = CrowdConfig(density_range_per_m2=(0.1, 0.1))
+def test_in_world_v2_two_places_built_alike_agree_on_which_way_people_walk(family: str) -> None:
+    """World v2 (one convention everywhere, followed by all): per 1 m cell, the mean velocity
+    of moving people in two 60 s recordings of one layout: weighted cosine
+    Σ m1·m2 / Σ |m1||m2| ≥ 0.8, averaged over three layouts. The two recordings even draw
+    their destination weights apart (two places built alike), so what they agree on comes from
+    the layout and the convention, not from a per-place draw: a convention learnt as a fact."""
+    cfg = CrowdConfig(
+        density_range_per_m2=(0.1, 0.1), keep_side="right", style_noise=0.15, traffic=FIXED_TRAFFIC
+    )
     agreement = []
     for place in range(3):
         layout = make_layout(family, np.random.default_rng(place))
@@ -166,3 +179,93 @@ def test_two_recordings_of_a_place_agree_on_which_way_people_walk(family: str) -
         agreement.append(_weighted_cosine(*fields))
     assert np.mean(agreement) >= 0.8, agreement
     assert min(agreement) >= 0.6, agreement
+
+
+def _cell_mean_axis(moving: np.ndarray, cell_m: float = 1.0) -> dict[tuple[int, int], np.ndarray]:
+    """Per cell, the mean of (cos 2θ, sin 2θ) × speed: the axis of motion, blind to its sense."""
+    theta = np.arctan2(moving[:, 3], moving[:, 2])
+    speed = np.hypot(moving[:, 2], moving[:, 3])
+    doubled = np.column_stack([moving[:, :2], speed * np.cos(2 * theta), speed * np.sin(2 * theta)])
+    return _cell_mean_velocity(doubled, cell_m)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("family", ["corridor", "sidewalk"])
+def test_in_world_v3_places_built_alike_agree_on_the_axis_not_the_sense(family: str) -> None:
+    """World v3 draws per place what a scan cannot show (convention, compliance, popularity,
+    direction of traffic). Two places built alike still agree on the **axis** of motion per
+    cell (the layout sets it: weighted cosine of the doubled-angle fields ≥ 0.7 on average),
+    but not on its **sense** as v2's did (≥ 0.8): sense comes from the draws."""
+    cfg = CrowdConfig(density_range_per_m2=(0.1, 0.1))
+    axis, sense = [], []
+    for place in range(3):
+        layout = make_layout(family, np.random.default_rng(place))
+        moving = []
+        for recording in range(2):
+            seed, style_seed = 10 * place + recording, 100 * recording + place + 7
+            crowd = _crowd(layout, cfg, seed=seed, style_seed=style_seed)
+            for _ in range(round(cfg.warmup_s / DT)):
+                crowd.step(DT, FAR, np.zeros(2))
+            moving.append(_moving(crowd, 600))
+        axis.append(_weighted_cosine(*(_cell_mean_axis(m) for m in moving)))
+        sense.append(_weighted_cosine(*(_cell_mean_velocity(m) for m in moving)))
+    assert np.mean(axis) >= 0.7, axis
+    assert np.mean(sense) < 0.6, sense
+
+
+def test_a_share_of_the_people_follow_the_convention() -> None:
+    """Walkers alone follow the place's convention with its compliance; groups of n with
+    0.1 more per extra member (at most 0.95), all members alike: counted over many arrivals,
+    within four binomial standard deviations."""
+    cfg = CrowdConfig(
+        density_range_per_m2=(0.02, 0.02),
+        keep_side="left",
+        traffic=TrafficConfig(compliance_range=(0.6, 0.6)),
+    )
+    crowd = _crowd(_corridor(), cfg, seed=3)
+    assert crowd.style.compliance == 0.6 and crowd.keep_sign == -1.0
+    alone = []
+    for _ in range(2000):
+        crowd._assign_keep([0])
+        alone.append(crowd.keep[0])
+    alone_arr = np.array(alone)
+    assert set(np.unique(alone_arr)) <= {0.0, -1.0}
+    n = alone_arr.size
+    assert abs(np.mean(alone_arr == -1.0) - 0.6) < 4 * math.sqrt(0.6 * 0.4 / n)
+    trio = []
+    for _ in range(2000):
+        crowd._assign_keep([0, 1, 2])
+        assert crowd.keep[0] == crowd.keep[1] == crowd.keep[2]
+        trio.append(crowd.keep[0] == -1.0)
+    assert abs(np.mean(trio) - 0.8) < 4 * math.sqrt(0.8 * 0.2 / 2000)
+
+
+def test_walkers_who_ignore_the_convention_get_no_lane() -> None:
+    """Half the walkers of a keep-right corridor follow it: those keep their lanes, the others
+    walk on either half alike; so the share on the keep-right side lies between none (0.5)
+    and full (~1) and the followers' share is the full one."""
+    cfg = CrowdConfig(
+        density_range_per_m2=(0.06, 0.06),
+        keep_side="right",
+        warmup_s=0.0,
+        activities=ActivityConfig(group_share=0.0, pause_rate_per_min=0.0),
+        traffic=TrafficConfig(
+            compliance_range=(0.5, 0.5),
+            direction_weights=(0.0, 0.0, 1.0),
+            direction_tilt_sigma=0.0,
+        ),
+    )
+    follow, ignore = [], []
+    for seed in range(3):
+        crowd = _crowd(_corridor(), cfg, seed=seed)
+        for _ in range(450):
+            crowd.step(DT, FAR, np.zeros(2))
+            idx = np.flatnonzero(crowd.active & (crowd.mode == WALK))
+            vx, y = crowd.vel[idx, 0], crowd.pos[idx, 1]
+            right = np.where(vx > 0.5, y < 0, np.where(vx < -0.5, y >= 0, np.nan))
+            ok = ~np.isnan(right)
+            follow += list(right[ok & (crowd.keep[idx] != 0)])
+            ignore += list(right[ok & (crowd.keep[idx] == 0)])
+    assert len(follow) > 2000 and len(ignore) > 2000
+    assert np.mean(follow) > 0.85
+    assert np.mean(ignore) == pytest.approx(0.5, abs=0.15)

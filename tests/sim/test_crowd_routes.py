@@ -78,7 +78,8 @@ def test_location_weights_follow_the_layout_with_small_noise() -> None:
     np.testing.assert_allclose(exact.entrance_weights, raw / raw.sum())
     np.testing.assert_allclose(exact.attractor_weights, [ACTIVITIES["counter"].weight])
     # two draws (two locations of this layout) differ only by the ±15 % noise
-    styles = [draw_style(place, CrowdConfig(), np.random.default_rng(s)) for s in range(20)]
+    v2 = CrowdConfig(style_noise=0.15)
+    styles = [draw_style(place, v2, np.random.default_rng(s)) for s in range(20)]
     for style in styles:
         ratio = style.entrance_weights / exact.entrance_weights
         assert np.all((ratio > 0.5) & (ratio < 1.8))

@@ -148,7 +148,17 @@ def test_cli_reports_missing_data(tmp_path: Path, capsys: pytest.CaptureFixture[
 
 
 def test_evaluate_scores_model_and_reference(dataset: Path, tmp_path: Path) -> None:
-    from egonemo.evaluate import CEILING, FLOOR, EvaluateConfig, evaluate, format_table
+    from egonemo.cli import main
+    from egonemo.evaluate import (
+        CEILING,
+        FLOOR,
+        EvaluateConfig,
+        evaluate,
+        format_sense_table,
+        format_table,
+        read_csv,
+        write_csv,
+    )
 
     out = tmp_path / "run"
     cfg = resolve_train_config(
@@ -185,6 +195,34 @@ def test_evaluate_scores_model_and_reference(dataset: Path, tmp_path: Path) -> N
     assert floor.heading_std_moving_deg == pytest.approx(360 / math.sqrt(12))
     table = format_table(rows)
     assert "| test_unknown | position-agnostic reference |" in table and "moving NLL" in table
+    # sense and calibration: the floor's heading is uniform, so its heading marginal is ln 2π,
+    # turning or symmetrising changes nothing, and it has no region to cover
+    assert floor.nll_heading_moving == pytest.approx(math.log(2 * math.pi))
+    assert floor.nll_flipped_moving == pytest.approx(floor.nll_moving)
+    assert floor.nll_symmetrised_moving == pytest.approx(floor.nll_moving)
+    assert math.isnan(floor.heading_cover_50) and floor.heading_mass_counts == ()
+    assert sum(run.heading_mass_counts) == run.num_moving
+    assert 0.0 <= run.heading_cover_50 <= run.heading_cover_90 <= 1.0
+    sense = format_sense_table(rows)
+    assert "| test_unknown | run |" in sense and "heading marginal (uniform 1.84)" in sense
+    write_csv(tmp_path / "scores.csv", rows)
+    back = read_csv(tmp_path / "scores.csv")
+    for got, want in zip(back, rows, strict=True):  # every field, NaN where NaN
+        for x, y in zip(got, want, strict=True):
+            assert x == y or (isinstance(y, float) and math.isnan(y) and math.isnan(x))
+    assert (
+        main(
+            [
+                "plot",
+                "reliability",
+                str(tmp_path / "scores.csv"),
+                "--out",
+                str(tmp_path / "rel.png"),
+            ]
+        )
+        == 0
+    )
+    assert (tmp_path / "rel.png").stat().st_size > 1000
     every = evaluate(
         EvaluateConfig(
             checkpoints=(str(result.best_checkpoint),),
@@ -505,3 +543,42 @@ def test_init_from_starts_a_new_run_from_a_checkpoints_weights(
     )
     with pytest.raises(ConfigError, match=r"run.init_from=.* experiment.model.motion_head.hidden"):
         load_initial_weights(EgoNeMoModule(wider.experiment), str(first.last_checkpoint))
+
+
+def test_sense_and_calibration_by_hand() -> None:
+    """One mode at heading 0 (σ_θ = 0.5, no correlation) scored on samples heading 0.2 and
+    π: the heading-marginal, flipped and symmetrised NLLs from the normal's formula, and where
+    each sample's heading mass falls (2Φ(k) − 1 for a sample k σ off the mode)."""
+    from scipy import stats
+
+    from egonemo.evaluate import score_scans, summarize
+    from egonemo.mixture import SWGMM
+    from egonemo.reference import ConstantField
+
+    sd_s, sd_a = 0.2, 0.5
+    field = ConstantField(SWGMM([1.0], [1.0], [0.0], [[[sd_s**2, 0.0], [0.0, sd_a**2]]]))
+
+    def log_n(x: float, sd: float) -> float:  # three windings, as the mixture sums
+        terms = [x + 2 * math.pi * k for k in (-1, 0, 1)]
+        return math.log(sum(math.exp(-0.5 * (t / sd) ** 2) for t in terms)) - math.log(
+            sd * math.sqrt(2 * math.pi)
+        )
+
+    # two moving samples in two cells, headings 0.2 and π, speed 1.0
+    a = _record([[0.1, 0.1]], [1.0], heading=0.2)
+    b = _record([[3.0, 3.0]], [1.0], heading=math.pi - 1e-6)
+    rows = [*score_scans(lambda r: field, [a]), *score_scans(lambda r: field, [b])]
+    speed_part = -math.log(sd_s * math.sqrt(2 * math.pi))
+    for score, h in zip(rows, (0.2, math.pi - 1e-6), strict=True):
+        assert score.nll_heading_moving == pytest.approx(-log_n(h, sd_a), rel=1e-6)
+        flipped = h + math.pi - 2 * math.pi
+        assert score.nll_flipped_moving == pytest.approx(
+            -(speed_part + log_n(flipped, sd_a)), rel=1e-6
+        )
+        sym = math.log(0.5 * math.exp(log_n(h, sd_a)) + 0.5 * math.exp(log_n(h - math.pi, sd_a)))
+        assert score.nll_symmetrised_moving == pytest.approx(-(speed_part + sym), rel=1e-6)
+    # 0.2 is 0.4 σ off: mass 2Φ(0.4) − 1 = 0.311 (bin 6 of 20); π is far out (last bin)
+    assert rows[0].heading_mass_counts.index(1) == int((2 * stats.norm.cdf(0.4) - 1) * 20)
+    assert rows[1].heading_mass_counts.index(1) == 19
+    total = summarize("one mode", "x", rows)
+    assert total.heading_cover_50 == pytest.approx(0.5) and total.heading_cover_90 == 0.5

@@ -27,7 +27,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from egonemo.evaluate import EvaluateConfig, evaluate, format_table, write_csv
+    from egonemo.evaluate import (
+        EvaluateConfig,
+        evaluate,
+        format_sense_table,
+        format_table,
+        write_csv,
+    )
 
     cfg = resolve_config(
         EvaluateConfig,
@@ -43,6 +49,9 @@ def run(args: argparse.Namespace) -> int:
         cfg = replace(cfg, checkpoints=(PREFIX + DEFAULT,))
     rows = evaluate(cfg)
     print(format_table(rows))
+    print()
+    print("Sense and calibration of moving samples (egonemo plot reliability CSV draws it):")
+    print(format_sense_table(rows))
     if cfg.out:
         write_csv(Path(cfg.out), rows)
         print(f"wrote {cfg.out}")

@@ -278,6 +278,48 @@ def _run_training(args: argparse.Namespace) -> int:
     return 0
 
 
+def _register_reliability(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    parser = sub.add_parser(
+        "reliability", help="heading calibration of methods, from egonemo evaluate --out CSVs"
+    )
+    parser.add_argument("tables", nargs="+", metavar="CSV", help="written by egonemo evaluate")
+    parser.add_argument("--split", help="only this split (default: every split)")
+    parser.add_argument("--out", default="reliability.png", help="image file: .png, .pdf or .svg")
+    add_config_arguments(parser)
+    parser.set_defaults(run=_run_reliability)
+
+
+def _run_reliability(args: argparse.Namespace) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from egonemo import plots
+    from egonemo.errors import EgonemoError
+    from egonemo.evaluate import read_csv
+
+    cfg = resolve_config(FigureConfig, args)
+    out, fmt = _output(args)
+    curves = [
+        (f"{r.method} ({r.split})", r.heading_mass_counts)
+        for table in args.tables
+        for r in read_csv(table)
+        if r.heading_mass_counts and (args.split is None or r.split == args.split)
+    ]
+    if not curves:
+        raise EgonemoError(
+            "no method with heading masses in "
+            + ", ".join(args.tables)
+            + (f" on split {args.split!r}" if args.split else "")
+            + " (the floor has none; tables written before egonemo 0.3 have none)"
+        )
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    plots.plot_reliability(ax, curves)
+    _save(fig, out, fmt, cfg.dpi)
+    return 0
+
+
 def _register_predictions(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     parser = sub.add_parser(
         "predictions", help="predicted trajectories of a few pedestrians over the motion map"
@@ -351,6 +393,7 @@ PLOTS: dict[str, Callable[[argparse._SubParsersAction[argparse.ArgumentParser]],
     **{name: _register_scan_plot(name, text) for name, text in SCAN_PLOTS.items()},
     "predictions": _register_predictions,
     "training": _register_training,
+    "reliability": _register_reliability,
 }
 
 

@@ -153,9 +153,13 @@ def weidmann_speed_ratio(
     return np.asarray(1.0 - np.exp(-gamma_per_m2 * (1.0 / rho - 1.0 / jam_density_per_m2)))
 
 
-def keep_normal(heading: FloatArray, keep_sign: float) -> FloatArray:
-    """(M, 2) unit normals to headings (M, 2) towards the keep side (zero without one)."""
-    return keep_sign * np.column_stack([heading[:, 1], -heading[:, 0]])
+def keep_normal(heading: FloatArray, keep_sign: float | FloatArray) -> FloatArray:
+    """(M, 2) unit normals to headings (M, 2) towards the keep side (zero without one).
+
+    ``keep_sign`` is one sign for all or one per walker (M,): +1 right, −1 left, 0 none.
+    """
+    sign = np.asarray(keep_sign, dtype=float)[..., None]
+    return np.asarray(sign * np.column_stack([heading[:, 1], -heading[:, 0]]))
 
 
 def rotate(vec: FloatArray, angle_rad: FloatArray) -> FloatArray:
@@ -184,7 +188,7 @@ def lane_steer(
     grid: WalkGrid,
     xy: FloatArray,
     heading: FloatArray,
-    keep_sign: float,
+    keep_sign: float | FloatArray,
     shift_m: FloatArray,
     probes_m: FloatArray,
     blend: float,
@@ -194,16 +198,36 @@ def lane_steer(
 ) -> Lanes:
     """Steering of walkers at ``xy`` (M, 2) going ``heading`` (M, 2) into their lane.
 
-    The target is a quarter of the local width (wall to wall, ``inflation_m`` added back on
-    each side of the free floor) from the keep-side wall, plus ``shift_m`` (M,) (a group
-    member's place abreast). ``probes_m`` (M, 2) are the previous smoothed probes (NaN for
-    new walkers), blended with the new ones by ``blend`` ∈ (0, 1]. Where ``paved`` (H, W) is
-    given, the edge of the paved floor (a path between lawns) is an edge too, for walkers on it.
+    ``keep_sign`` is one sign for all or one per walker (M,); walkers without a keep side
+    (sign 0) get no steer, no lane weight and no probes. The target is a quarter of the local
+    width (wall to wall, ``inflation_m`` added back on each side of the free floor) from the
+    keep-side wall, plus ``shift_m`` (M,) (a group member's place abreast). ``probes_m``
+    (M, 2) are the previous smoothed probes (NaN for new walkers), blended with the new ones
+    by ``blend`` ∈ (0, 1]. Where ``paved`` (H, W) is given, the edge of the paved floor (a
+    path between lawns) is an edge too, for walkers on it.
     """
     m = len(xy)
-    if keep_sign == 0.0 or m == 0:
-        return Lanes(np.zeros(m), np.zeros(m), np.full((m, 2), np.nan))
-    normal = keep_normal(heading, keep_sign)
+    signs = np.broadcast_to(np.asarray(keep_sign, dtype=float), (m,))
+    keepers = signs != 0.0
+    if not keepers.all():
+        out = Lanes(np.zeros(m), np.zeros(m), np.full((m, 2), np.nan))
+        if keepers.any():
+            k = keepers
+            part = lane_steer(
+                grid,
+                xy[k],
+                heading[k],
+                signs[k],
+                shift_m[k],
+                probes_m[k],
+                blend,
+                cfg,
+                inflation_m,
+                paved,
+            )
+            out.steer[k], out.weight[k], out.probes_m[k] = part
+        return out
+    normal = keep_normal(heading, signs)
     reach = 0.5 * cfg.lane_open_width_m + 1.0
     on_path = grid.is_free(xy, paved) if paved is not None else np.zeros(m, dtype=bool)
     fresh = np.zeros((m, 2))
@@ -284,7 +308,7 @@ def social_acceleration(
     source_radius_m: FloatArray,
     radius_m: float,
     same_group: BoolArray,
-    keep_sign: float,
+    keep_sign: float | FloatArray,
     cfg: ForceConfig,
 ) -> FloatArray:
     """(M, 2) repulsion from neighbours and the sidestep to the keep side, for M movers.
@@ -292,9 +316,11 @@ def social_acceleration(
     ``heading`` (M, 2) is where each mover wants to go, ``velocity`` (M, 2) its velocity,
     ``source_velocity`` (S, 2) and ``source_radius_m`` (S,) describe the sources, and
     ``same_group`` (P,) marks pairs of one walking group (they repel only on contact and never
-    sidestep for each other).
+    sidestep for each other). ``keep_sign`` is one sign for all movers or one each (M,); a
+    mover without a keep side (0) does not sidestep.
     """
     m = len(heading)
+    signs = np.broadcast_to(np.asarray(keep_sign, dtype=float), (m,))
     a, b = pairs.mover, pairs.source
     n = pairs.offset / pairs.dist_m[:, None]  # (P, 2) from source to mover
     e = heading[a]
@@ -306,10 +332,10 @@ def social_acceleration(
     mag = np.where(same_group, np.where(pairs.dist_m < 2 * radius_m, mag, 0.0), mag * weight)
     ax: FloatArray = np.bincount(a, mag * n[:, 0], minlength=m).astype(float)
     ay: FloatArray = np.bincount(a, mag * n[:, 1], minlength=m).astype(float)
-    if keep_sign != 0.0:
+    if signs.any():
         # someone ahead, coming towards me, nearly in my line: step to the keep side
         ahead = -(pairs.offset[:, 0] * e[:, 0] + pairs.offset[:, 1] * e[:, 1])
-        keep = keep_normal(e, keep_sign)
+        keep = keep_normal(e, signs[a])
         lateral = -(pairs.offset[:, 0] * keep[:, 0] + pairs.offset[:, 1] * keep[:, 1])
         sv = source_velocity[b]
         oncoming = (sv[:, 0] * e[:, 0] + sv[:, 1] * e[:, 1]) < -0.3
@@ -319,7 +345,7 @@ def social_acceleration(
             (ahead > 0) & oncoming & ~same_group, cfg.sidestep_mps2 * in_line * closeness, 0.0
         )
         total = np.bincount(a, side, minlength=m)
-        mine = keep_normal(heading, keep_sign)
+        mine = keep_normal(heading, signs)
         ax += total * mine[:, 0]
         ay += total * mine[:, 1]
     return np.column_stack([ax, ay])

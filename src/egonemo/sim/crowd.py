@@ -36,6 +36,17 @@ sitters of a lecture get up within ``exodus_spread_s`` and leave, or ``size_rang
 come through the door at its capacity (``door_flow_per_m_s`` per metre of width; measured
 bottleneck flows are 1.3–1.9 per m and s, Seyfried et al. 2009, *Transportation Science* 43).
 
+**What a scan cannot show** (world v3, :class:`TrafficConfig`): which side people keep to,
+how many of them do, which doors are popular beyond their kind and width, whether a room is
+filling or emptying, and how much people walk between the spots of a room are drawn per place
+(the first three and the last) or per recording (the direction of traffic); what a scan
+shows (walls, doors, corridors, obstacles, seats) keeps setting where and along which axis
+people walk. World v2 kept these fixed (everyone keeps right, popularity from kind and width
+with ±15 % noise, no trips between spots): ``keep_side: right``, ``style_noise: 0.15``,
+``traffic.compliance_range: [1, 1]``, ``traffic.direction_weights: [0, 0, 1]``,
+``traffic.direction_tilt_sigma: 0`` and ``traffic.shuttle_share_range: [0, 0]`` simulate it
+byte for byte (:data:`WORLD_V2`).
+
 Why hand-written: existing social-force packages are unmaintained, slow or lack the hooks
 used here (lanes by convention, visits, groups, bursts, a robot obstacle); see
 ``reference/simulation.md``.
@@ -67,7 +78,7 @@ from egonemo.sim.behaviour import (
     unit,
     wall_acceleration,
 )
-from egonemo.sim.layouts import Layout
+from egonemo.sim.layouts import FAMILIES, Layout
 from egonemo.sim.navigation import WalkGrid
 from egonemo.sim.routes import Goals, LocationStyle, activity, location_style
 
@@ -90,16 +101,19 @@ NEAR_EXIT_M = 12.0
 
 __all__ = [
     "DWELL",
+    "FIXED_TRAFFIC",
     "PAUSE",
     "SIT",
     "STAND",
     "WALK",
+    "WORLD_V2",
     "ActivityConfig",
     "BurstConfig",
     "Crowd",
     "CrowdConfig",
     "CrowdFrame",
     "LocationStyle",
+    "TrafficConfig",
     "draw_style",
 ]
 
@@ -166,6 +180,102 @@ class BurstConfig:
     """… within this time."""
 
 
+#: Families with goal-to-goal traffic between workstations, shelves, tables and doors.
+SHUTTLE_FAMILIES = ("lab", "meeting_room", "classroom", "poster_session", "cafe", "lobby")
+
+#: What a recording does to a room: mostly entered, mostly left, or both.
+DIRECTIONS = ("entering", "leaving", "both")
+
+#: Overrides (dotted ``--set`` form) that turn today's defaults back into world v2, the world of
+#: ``egonemo-synth-v2`` and of the figures made before world v3.
+WORLD_V2 = (
+    "crowd.keep_side=right",
+    "crowd.style_noise=0.15",
+    "crowd.traffic.compliance_range=[1.0, 1.0]",
+    "crowd.traffic.direction_weights=[0.0, 0.0, 1.0]",
+    "crowd.traffic.direction_tilt_sigma=0.0",
+    "crowd.traffic.shuttle_share_range=[0.0, 0.0]",
+)
+
+
+@dataclass(frozen=True)
+class TrafficConfig:
+    """What a scan cannot show, drawn per place or per recording (world v3).
+
+    Sources for the ranges are in ``reference/walking-conventions.md``; where none was found
+    the draw is an assumption and says so.
+    """
+
+    side_weights: tuple[float, float, float] = (0.4, 0.3, 0.3)
+    """Per place with ``crowd.keep_side: drawn``: weights of keep right, keep left and no
+    convention. Assumption: both senses common (right-hand France, USA, China; left-hand
+    Australia and much of East Asia; Thomas et al. 2017 found no drift in Australians), and
+    places where nobody keeps a side (no measured share found)."""
+    compliance_range: tuple[float, float] = (0.4, 0.9)
+    """Per place: share of the people walking alone who follow its convention (uniform).
+    Measured: 60 % passing a standing person, 82–85 % in head-on pairs (Moussaïd et al.
+    2009), ~70 % (Xiao et al. 2021), ~2/3 of groups (Bills & McBeath 2022); the lower end
+    covers walkers who ignore it. Each extra member of a walking group adds 0.1, up to 0.95
+    (Bills & McBeath: +10 points per member). A group follows it, or not, together."""
+    direction_weights: tuple[float, float, float] = (0.25, 0.25, 0.5)
+    """Per recording: weights of a place being mostly entered, mostly left, or both
+    (:data:`DIRECTIONS`). Entering: arrivals go to a spot 3× more often and a spot or seat is
+    taken half as often when the recording starts; leaving: no arrival goes to a spot,
+    spots and seats start 1.6× as often taken (at most 95 %) and their stays end within 0.3 of
+    the drawn time, so people get up and go. Assumption (lectures and shifts begin and end;
+    no measured share found)."""
+    direction_tilt_sigma: float = 0.5
+    """Per recording and entrance: its share of the arrivals is multiplied by ``exp(z)`` and of
+    the departures by ``exp(−z)``, ``z ~ N(0, σ)``, so through traffic runs more one way than
+    the other (ETH/UCY tracks split 43/57 to 57/43 along their main axis, computed in
+    walking-conventions.md §4; σ = 0.5 gives about 67/33 between two doors at one σ)."""
+    shuttle_families: tuple[str, ...] = SHUTTLE_FAMILIES
+    """Families whose people also walk between the spots of the place, both ways."""
+    shuttle_share_range: tuple[float, float] = (0.3, 0.8)
+    """Per place of those families: share of the visits (a stay at a spot, a seat) followed
+    by a trip to another spot rather than out (uniform). Assumption, after the goal-to-goal
+    traffic of lab and warehouse recordings (walking-conventions.md §4: trips both ways,
+    split near 50/50)."""
+    shuttle_return: float = 0.5
+    """Probability that such a trip goes back to the spot one came from, if it is free."""
+    shuttle_stay_range_s: tuple[float, float] = (3.0, 30.0)
+    """How long a stay at the end of such a trip lasts (log-uniform): taking something from
+    a shelf, a word at a desk. Assumption."""
+
+    def __post_init__(self) -> None:
+        for name in ("side_weights", "direction_weights"):
+            w = getattr(self, name)
+            if len(w) != 3 or min(w) < 0 or sum(w) <= 0:
+                raise ConfigError(f"crowd.traffic.{name}: expected three weights >= 0, not all 0")
+        for name in ("compliance_range", "shuttle_share_range"):
+            lo, hi = getattr(self, name)
+            if not 0.0 <= lo <= hi <= 1.0:
+                raise ConfigError(f"crowd.traffic.{name}: expected 0 <= low <= high <= 1")
+        if self.direction_tilt_sigma < 0:
+            raise ConfigError("crowd.traffic.direction_tilt_sigma: expected >= 0")
+        if not 0.0 <= self.shuttle_return <= 1.0:
+            raise ConfigError("crowd.traffic.shuttle_return: expected a probability")
+        lo, hi = self.shuttle_stay_range_s
+        if not 0.0 < lo <= hi:
+            raise ConfigError("crowd.traffic.shuttle_stay_range_s: expected 0 < low <= high")
+        for fam in self.shuttle_families:
+            if fam not in FAMILIES:
+                raise ConfigError(
+                    f"crowd.traffic.shuttle_families: '{fam}' is unknown; known: "
+                    + ", ".join(FAMILIES)
+                )
+
+
+#: World v2's traffic: nothing drawn (everyone follows the convention, no direction of
+#: traffic, no trips between spots); with ``keep_side`` fixed and ``style_noise: 0.15``.
+FIXED_TRAFFIC = TrafficConfig(
+    compliance_range=(1.0, 1.0),
+    direction_weights=(0.0, 0.0, 1.0),
+    direction_tilt_sigma=0.0,
+    shuttle_share_range=(0.0, 0.0),
+)
+
+
 @dataclass(frozen=True)
 class CrowdConfig:
     """The pedestrians of a sequence."""
@@ -176,10 +286,13 @@ class CrowdConfig:
     """At least this many mobile people are aimed for."""
     max_walkers: int = 160
     """At most this many mobile people are aimed for (waves come on top)."""
-    keep_side: Literal["right", "left", "none"] = "right"
-    """The world's traffic convention: people keep to this side (lanes form)."""
-    style_noise: float = 0.15
-    """Per-location log-normal noise on entrance and attractor weights."""
+    keep_side: Literal["right", "left", "none", "drawn"] = "drawn"
+    """The traffic convention: people keep to this side (lanes form), or ``drawn`` per place
+    with ``traffic.side_weights``."""
+    style_noise: float = 0.6
+    """Per-location log-normal σ on entrance and attractor weights: popularity beyond what
+    kind and width explain (a factor of 1.8 at one σ; world v2: 0.15). Assumption: which
+    door a building's people use depends on where they come from, which no scan shows."""
     height_mean_m: float = 1.72
     """Mean body height."""
     height_std_m: float = 0.08
@@ -198,6 +311,8 @@ class CrowdConfig:
     """Stops, visits, seats and groups."""
     bursts: BurstConfig = field(default_factory=BurstConfig)
     """Waves of arrivals or departures."""
+    traffic: TrafficConfig = field(default_factory=TrafficConfig)
+    """Conventions and directions of traffic, drawn per place and recording (world v3)."""
 
     def __post_init__(self) -> None:
         lo, hi = self.density_range_per_m2
@@ -205,15 +320,51 @@ class CrowdConfig:
             raise ConfigError("crowd.density_range_per_m2: expected 0 < low <= high")
         if not 0 <= self.min_walkers <= self.max_walkers:
             raise ConfigError("crowd.min_walkers/max_walkers: expected 0 <= min <= max")
-        if self.keep_side not in KEEP_SIGN:
-            raise ConfigError("crowd.keep_side: expected right, left or none")
+        if self.keep_side not in (*KEEP_SIGN, "drawn"):
+            raise ConfigError("crowd.keep_side: expected right, left, none or drawn")
+        if self.style_noise < 0:
+            raise ConfigError("crowd.style_noise: expected >= 0")
         if not 0.05 <= self.grid_resolution_m <= 1.0:
             raise ConfigError("crowd.grid_resolution_m: expected 0.05–1.0 m")
 
 
 def draw_style(layout: Layout, cfg: CrowdConfig, rng: np.random.Generator) -> LocationStyle:
-    """The weights of a location's destinations, from its layout (and a little noise)."""
-    return location_style(layout, cfg.style_noise, rng)
+    """What a place's recordings share and its scan does not show: the weights of its
+    destinations (from its layout, times noise), its convention, how many follow it, and how
+    much its people walk between its spots.
+
+    A draw whose range is a single value takes no number from ``rng``, so a world v2 config
+    draws exactly what it drew before these draws existed.
+    """
+    style = location_style(layout, cfg.style_noise, rng)
+    t = cfg.traffic
+    side = cfg.keep_side
+    if side == "drawn":
+        w = np.asarray(t.side_weights, dtype=float)
+        side = ("right", "left", "none")[int(rng.choice(3, p=w / w.sum()))]
+    lo, hi = t.compliance_range
+    compliance = float(rng.uniform(lo, hi)) if hi > lo else lo
+    shuttle = 0.0
+    if layout.family in t.shuttle_families:
+        lo, hi = t.shuttle_share_range
+        shuttle = float(rng.uniform(lo, hi)) if hi > lo else lo
+    return style._replace(keep_sign=KEEP_SIGN[side], compliance=compliance, shuttle_share=shuttle)
+
+
+def draw_direction(
+    n_entrances: int, cfg: TrafficConfig, rng: np.random.Generator
+) -> tuple[str, FloatArray]:
+    """A recording's direction of traffic (:data:`DIRECTIONS`) and each entrance's log tilt
+    ``z`` (arrivals × ``exp(z)``, departures × ``exp(−z)``); no number drawn where fixed."""
+    w = np.asarray(cfg.direction_weights, dtype=float)
+    direction = DIRECTIONS[int(np.argmax(w))] if np.count_nonzero(w) == 1 else None
+    if direction is None:
+        direction = DIRECTIONS[int(rng.choice(3, p=w / w.sum()))]
+    if cfg.direction_tilt_sigma > 0 and n_entrances > 1:
+        tilt = rng.normal(0.0, cfg.direction_tilt_sigma, n_entrances)
+    else:
+        tilt = np.zeros(n_entrances)
+    return direction, tilt
 
 
 class CrowdFrame(NamedTuple):
@@ -246,6 +397,10 @@ class Burst(NamedTuple):
     """People arriving, or sitters leaving."""
 
 
+def _normalised(w: FloatArray) -> FloatArray:
+    return np.asarray(w / w.sum()) if w.size else w
+
+
 class Crowd:
     """The state of all pedestrians of one sequence; advance it with :meth:`step`."""
 
@@ -259,8 +414,11 @@ class Crowd:
     ) -> None:
         self.layout, self.grid, self.cfg, self.style, self.rng = layout, grid, cfg, style, rng
         self.time_s = 0.0
-        self.keep_sign = KEEP_SIGN[cfg.keep_side]
-        self.goals = Goals(grid, layout, style, self.keep_sign)
+        self.keep_sign = style.keep_sign
+        """The place's convention (+1 right, −1 left, 0 none); :attr:`keep` is each person's."""
+        # exits on their keep-side half only where everyone keeps a side (else the whole
+        # opening: those who ignore the convention would otherwise all aim for that half)
+        self.goals = Goals(grid, layout, style, self.keep_sign if style.compliance >= 1 else 0.0)
         self.n_exits = self.goals.n_exits
         self.component = self.goals.component
         grad_y, grad_x = np.gradient(grid.clearance_m)
@@ -275,6 +433,16 @@ class Crowd:
         mean_size = float(np.dot(act.group_size_probs, [2, 3, 4]))
         # an arrival is a group with this probability, so that group_share of people walk in one
         self.group_prob = act.group_share / (mean_size - act.group_share * (mean_size - 1))
+
+        # this recording's direction of traffic (world v3; nothing is drawn where it is fixed)
+        self.direction, tilt = draw_direction(self.n_exits, cfg.traffic, rng)
+        self.arrival_weights = (
+            _normalised(style.entrance_weights * np.exp(tilt))
+            if tilt.any()
+            else style.entrance_weights
+        )
+        self.exit_weights = style.entrance_weights * np.exp(-tilt)
+        self.arrival_spot_scale = {"entering": 3.0, "leaving": 0.0}.get(self.direction, 1.0)
 
         self.free_area_m2 = float(grid.free.sum()) * grid.resolution_m**2
         lo, hi = np.log(cfg.density_range_per_m2)
@@ -312,6 +480,12 @@ class Crowd:
         self.glide_end = np.full(capacity, -1.0)
         self.sitting_down = np.zeros(capacity, dtype=bool)
         self.walk_since = np.zeros(capacity)
+        self.keep = np.zeros(capacity)
+        """Each person's keep side: the place's convention if they follow it, else 0."""
+        self.prev_spot = np.full(capacity, -1, dtype=np.int64)
+        """The spot someone last stayed at (for trips back to it)."""
+        self.shuttling = np.zeros(capacity, dtype=bool)
+        """On a trip between two spots of the place (its stay is a short one)."""
         self.next_id = 1
         self.next_group = 0
         self.burst = self._plan_burst()
@@ -345,7 +519,28 @@ class Crowd:
         self.entered[i] = -1
         self.walk_since[i] = self.time_s
         self.v0[i] = self._free_speed()
+        self.prev_spot[i] = -1
+        self.shuttling[i] = False
+        self._assign_keep([i])
         return i
+
+    def _follows(self, size: int) -> bool:
+        """Whether a walker alone or a group of ``size`` follows the place's convention.
+
+        Groups follow it more: 0.1 per extra member, up to 0.95 (see :class:`TrafficConfig`).
+        """
+        c = self.style.compliance
+        if c >= 1.0 or self.keep_sign == 0.0:
+            return True
+        p = min(0.95, c + 0.1 * (size - 1)) if size > 1 else c
+        return bool(self.rng.random() < p)
+
+    def _assign_keep(self, people: list[int], follows: bool | None = None) -> None:
+        """Set the keep side of ``people`` (one walker or a group, together): the convention's
+        if they follow it (drawn by :meth:`_follows` unless given), else none."""
+        if follows is None:
+            follows = self._follows(len(people))
+        self.keep[people] = self.keep_sign if follows else 0.0
 
     def _free_speed(self) -> float:
         sp = self.cfg.speed
@@ -398,7 +593,7 @@ class Crowd:
         """An exit or a free spot for someone at ``xy`` (−1 if nothing can be reached)."""
         act = self.cfg.activities
         exits = np.arange(self.n_exits)
-        w = self.style.entrance_weights.copy()
+        w = self.exit_weights.copy()
         if entered >= 0 and not after_visit:  # passing through: not back out, nor next door
             w = w * self.detour[entered]
             w[entered] = 0.0
@@ -412,7 +607,7 @@ class Crowd:
             here = self.component[r[0], c[0]]
             free = ~self.spot_taken[self.n_exits : self.n_exits + self.goals.n_spots]
             ok = free & (self.goals.spot_component == here) & (here > 0)
-            scale = 0.3 if after_visit else 1.0
+            scale = 0.3 if after_visit else self.arrival_spot_scale
             w = np.concatenate([w, np.where(ok, scale * self.goals.spot_weight, 0.0)])
         total = w.sum()
         if total <= 0:
@@ -433,12 +628,18 @@ class Crowd:
             self.spot_taken[dest] = True
             self.spot[first] = dest
 
-    def _leave_for(self, people: list[int], after_visit: bool, after_seat: bool = False) -> None:
+    def _leave_for(
+        self, people: list[int], after_visit: bool, after_seat: bool = False, left: int = -1
+    ) -> None:
         """Choose where ``people`` go next and start that leg (or let them vanish).
 
-        Walking groups and people getting up from a seat only leave.
+        Someone alone leaving the spot ``left`` may walk to another spot of the place
+        (:meth:`_shuttle`); otherwise walking groups and people getting up from a seat only
+        leave.
         """
         i = people[0]
+        if len(people) == 1 and after_visit and self._shuttle(i, left):
+            return
         allow_spots = len(people) == 1 and not after_seat
         dest = self._choose_destination(self.pos[i], int(self.entered[i]), after_visit, allow_spots)
         if dest < 0:
@@ -446,6 +647,42 @@ class Crowd:
                 self._release(j)
             return
         self._start_leg(people, dest)
+
+    def _shuttle(self, i: int, left: int) -> bool:
+        """With the place's shuttle share, send ``i`` from the spot ``left`` to another spot
+        (back to the one before with ``shuttle_return``); False if it goes elsewhere."""
+        share = self.style.shuttle_share
+        if share <= 0.0 or left < 0 or self.rng.random() >= share:
+            return False
+        dest = self._other_spot(i, left)
+        if dest < 0:
+            return False
+        self._start_leg([i], dest)
+        self.prev_spot[i] = left
+        self.shuttling[i] = True
+        return True
+
+    def _other_spot(self, i: int, left: int) -> int:
+        """A free spot reachable from ``i`` other than ``left`` (−1 if none): the one visited
+        before ``left`` with ``shuttle_return``, else one by the spots' weights."""
+        g, n_exits = self.goals, self.n_exits
+        r, c = self.grid.cell_of(self.pos[i][None])
+        here = self.component[r[0], c[0]]
+        free = ~self.spot_taken[n_exits : n_exits + g.n_spots]
+        ok = free & (g.spot_component == here) & (here > 0)
+        if 0 <= left - n_exits < g.n_spots:
+            ok[left - n_exits] = False
+        back = int(self.prev_spot[i]) - n_exits
+        if (
+            0 <= back < g.n_spots
+            and ok[back]
+            and self.rng.random() < self.cfg.traffic.shuttle_return
+        ):
+            return n_exits + back
+        w = np.where(ok, g.spot_weight, 0.0)
+        if w.sum() <= 0:
+            return -1
+        return n_exits + int(self.rng.choice(w.size, p=w / w.sum()))
 
     # ------------------------------------------------------------------ population
 
@@ -474,6 +711,10 @@ class Crowd:
             *(act.lecture_seated_fraction_range if lecture else act.seated_fraction_range)
         )
         spot_share = rng.uniform(*act.spot_fraction_range)
+        fill = {"entering": 0.5, "leaving": 1.6}.get(self.direction, 1.0)
+        seat_share, spot_share = min(0.95, fill * seat_share), min(0.95, fill * spot_share)
+        # leaving: what they came for ends soon
+        left_of_stay = 0.3 if self.direction == "leaving" else 1.0
         sitters = []
         for k, spot in enumerate(self.goals.spots):
             g = self.n_exits + k
@@ -484,7 +725,8 @@ class Crowd:
             if i is None:
                 return
             self.facing[i] = spot.facing_rad % (2 * math.pi)
-            self.until[i] = self.time_s + rng.uniform(0.0, 1.0) * self._stay_s(spot.kind)
+            left = left_of_stay * rng.uniform(0.0, 1.0)
+            self.until[i] = self.time_s + left * self._stay_s(spot.kind)
             self.spot[i] = g
             self.spot_taken[g] = True
             self.leg[i] = self.goal[i] = g
@@ -522,6 +764,7 @@ class Crowd:
             )
             gid = self.next_group
             self.next_group += 1
+            members = []
             for m in range(size):
                 a = start + 2 * math.pi * m / size + rng.uniform(-0.2, 0.2)
                 p = centre + radius * np.array([math.cos(a), math.sin(a)])
@@ -530,6 +773,9 @@ class Crowd:
                     self.until[i] = until
                     self.group[i] = gid
                     self.slot[i] = m
+                    members.append(i)
+            if len(members) > 1:
+                self._assign_keep(members)
 
     def _place_walkers(self) -> None:
         """Mobile people already on their way, spread along the routes they walk."""
@@ -541,12 +787,17 @@ class Crowd:
         tries = 0
         while todo > 0 and tries < 3 * self.target_mobile + 10:
             tries += 1
-            o = int(self.rng.choice(self.n_exits, p=self.style.entrance_weights))
-            ent = self.layout.entrances[o]
-            inward = np.array([math.cos(ent.inward_rad), math.sin(ent.inward_rad)])
-            start = self.goals.entry_point(ent, self.keep_sign, 0.5) + 0.6 * inward
-            size = self._arrival_size()
-            dest = self._choose_destination(start, o, False, allow_spots=size == 1)
+            shuttle = self._shuttle_leg()
+            if shuttle is not None:  # on the way between two spots of the place
+                o, dest = shuttle
+                start, size = self.goals.spot_of(o).approach_xy, 1
+            else:
+                o = int(self.rng.choice(self.n_exits, p=self.arrival_weights))
+                ent = self.layout.entrances[o]
+                inward = np.array([math.cos(ent.inward_rad), math.sin(ent.inward_rad)])
+                start = self.goals.entry_point(ent, self.keep_sign, 0.5) + 0.6 * inward
+                size = self._arrival_size()
+                dest = self._choose_destination(start, o, False, allow_spots=size == 1)
             if dest < 0:
                 continue
             self.goals.ensure(np.array([o, dest]), self._goals_in_use())
@@ -568,13 +819,34 @@ class Crowd:
             if not people:
                 continue
             for i in people:
-                self.entered[i] = o
+                self.entered[i] = o if shuttle is None else -1
             self._start_leg(people, dest, via=False)
+            if shuttle is not None:
+                self.prev_spot[people[0]] = o
+                self.shuttling[people[0]] = True
             for i in people:
                 e = self.goals.direction_at(np.array([dest]), self.pos[i][None])[0]
                 self.vel[i] = self.v0[i] * e
                 self.facing[i] = math.atan2(e[1], e[0]) % (2 * math.pi)
             todo -= len(people)
+
+    def _shuttle_leg(self) -> tuple[int, int] | None:
+        """With the place's shuttle share (of the people placed at the start), a trip from one
+        spot to another, by the spots' weights: (from, to) goal ids, or None."""
+        share, g = self.style.shuttle_share, self.goals
+        if share <= 0.0 or g.n_spots < 2 or self.rng.random() >= share:
+            return None
+        w = g.spot_weight * (g.spot_component > 0)
+        if w.sum() <= 0:
+            return None
+        a = int(self.rng.choice(w.size, p=w / w.sum()))
+        free = ~self.spot_taken[self.n_exits : self.n_exits + g.n_spots]
+        w = np.where(free & (g.spot_component == g.spot_component[a]), g.spot_weight, 0.0)
+        w[a] = 0.0
+        if w.sum() <= 0:
+            return None
+        b = int(self.rng.choice(w.size, p=w / w.sum()))
+        return self.n_exits + a, self.n_exits + b
 
     def _arrival_size(self) -> int:
         if self.rng.random() >= self.group_prob:
@@ -616,6 +888,7 @@ class Crowd:
                 self.v0[i] = speed
                 self.group[i] = gid
                 self.slot[i] = k
+            self._assign_keep(people)
         return people
 
     def add_walker(self, xy: FloatArray, exit_index: int, speed_mps: float) -> int:
@@ -638,7 +911,8 @@ class Crowd:
         ent = self.layout.entrances[entrance]
         inward = np.array([math.cos(ent.inward_rad), math.sin(ent.inward_rad)])
         size = self._arrival_size()
-        keep = 0.0 if wave else self.keep_sign
+        follows = self._follows(size)
+        keep = self.keep_sign if follows and not wave else 0.0
         depths = (0.5, 0.9, 1.3, 1.7) if wave else (0.5, 0.9, 1.3)
         for _ in range(5 if wave else 3):  # a few places across the opening
             u = self.rng.uniform(0.0, 1.0)
@@ -658,6 +932,7 @@ class Crowd:
         people = self._group_at(p, inward, size)
         if not people:
             return 0
+        self._assign_keep(people, follows)
         for i in people:
             self.entered[i] = entrance
             self.vel[i] = self.v0[i] * inward
@@ -670,7 +945,7 @@ class Crowd:
         missing = self.target_mobile - mobile
         if missing > 0:
             for _ in range(int(self.rng.poisson(dt_s * missing / FILL_TIME_S))):
-                e = int(self.rng.choice(self.n_exits, p=self.style.entrance_weights))
+                e = int(self.rng.choice(self.n_exits, p=self.arrival_weights))
                 self._arrive(e)
         b = self.burst
         if b is None or b.entrance < 0 or self.time_s < b.start_s:
@@ -718,9 +993,10 @@ class Crowd:
             if mode == PAUSE:
                 self.mode[i] = WALK
             elif mode == DWELL:
-                self.spot_taken[self.spot[i]] = False
+                left = int(self.spot[i])
+                self.spot_taken[left] = False
                 self.spot[i] = -1
-                self._leave_for([i], after_visit=True)
+                self._leave_for([i], after_visit=True, left=left)
             elif mode == SIT:  # get up: back to the floor beside the seat
                 spot = self.goals.spot_of(int(self.spot[i]))
                 self.glide_from[i] = self.pos[i]
@@ -752,9 +1028,10 @@ class Crowd:
                 self.vel[i] = 0.0
                 self.glide_end[i] = -1.0
                 if not self.sitting_down[i]:  # up and off
-                    self.spot_taken[self.spot[i]] = False
+                    left = int(self.spot[i])
+                    self.spot_taken[left] = False
                     self.spot[i] = -1
-                    self._leave_for([i], after_visit=True, after_seat=True)
+                    self._leave_for([i], after_visit=True, after_seat=True, left=left)
                 continue
             frac = min(1.0, (GLIDE_S - left) / GLIDE_S)
             new = self.glide_from[i] + frac * (target - self.glide_from[i])
@@ -784,7 +1061,9 @@ class Crowd:
         pace = np.ones(m)
         gid = self.group[movers]
         grouped = gid >= 0
-        across = keep_normal(e0, self.keep_sign if self.keep_sign else 1.0)
+        keep = self.keep[movers]
+        keeps = keep != 0.0
+        across = keep_normal(e0, np.where(keeps, keep, 1.0))
         if grouped.any():
             _, inv = np.unique(gid[grouped], return_inverse=True)
             count = np.bincount(inv)
@@ -807,7 +1086,7 @@ class Crowd:
             grid,
             p,
             e0,
-            self.keep_sign,
+            keep,
             shift,
             self.probes[movers],
             min(1.0, dt_s / fc.lane_smoothing_s),
@@ -816,7 +1095,7 @@ class Crowd:
             self.paved,
         )
         self.probes[movers] = lanes.probes_m
-        bias = fc.open_keep_bias if self.keep_sign else 0.0  # lean to the keep side, in the open
+        bias = fc.open_keep_bias * keeps  # lean to the keep side, in the open
         side = lanes.steer + (1.0 - lanes.weight) * (slot_steer + bias)
         e = unit(e0 + side[:, None] * across)
 
@@ -846,9 +1125,7 @@ class Crowd:
             speed[to_spot] *= np.clip(d / 1.5, 0.3, 1.0)
         speed[self.mode[movers] == PAUSE] = 0.0
         accel = (speed[:, None] * e - v) / fc.relaxation_s
-        accel += social_acceleration(
-            e, v, pairs, src_v, src_r, cfg.body_radius_m, same, self.keep_sign, fc
-        )
+        accel += social_acceleration(e, v, pairs, src_v, src_r, cfg.body_radius_m, same, keep, fc)
         accel += wall_acceleration(grid, self.wall_dir, p, clearance, fc)
         accel += self.rng.normal(0.0, fc.noise_mps2, size=accel.shape)
         p_new, v_new = integrate(grid, p, v, accel, dt_s, 1.3 * np.maximum(self.v0[movers], 0.3))
@@ -877,6 +1154,10 @@ class Crowd:
                 continue
             spot = self.goals.spot_of(leg)
             stay = self._stay_s(spot.kind)
+            if self.shuttling[i]:
+                lo, hi = self.cfg.traffic.shuttle_stay_range_s
+                stay = float(np.exp(self.rng.uniform(math.log(lo), math.log(hi))))
+                self.shuttling[i] = False
             if activity(spot.kind).seated:
                 self.mode[i] = SIT
                 self.sitting_down[i] = True

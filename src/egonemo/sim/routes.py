@@ -99,6 +99,12 @@ class LocationStyle(NamedTuple):
     """(E,) share of the traffic each entrance carries (sums to 1)."""
     attractor_weights: FloatArray
     """(A,) attractiveness of each of the layout's attractors, on the exits' scale."""
+    keep_sign: float = 1.0
+    """The place's traffic convention: +1 keep right, −1 keep left, 0 none."""
+    compliance: float = 1.0
+    """Share of the people walking alone who follow the convention (groups follow it more)."""
+    shuttle_share: float = 0.0
+    """Share of visits followed by a trip to another spot of the place (goal to goal)."""
 
 
 def location_style(layout: Layout, noise_sigma: float, rng: np.random.Generator) -> LocationStyle:

@@ -6,10 +6,18 @@ true velocities. A site map fitted to those (:func:`egonemo.yardsticks.fit_cell_
 best a model could do that knew the world's rules and the exact layout but had never seen the
 test recording; scored on the recording, it says how much of the floor→ceiling gap geometry
 alone explains (the rest is this recording's own crowd: who happened to come, and when).
+
+It knows the layout **and nothing else**: each run redraws what a scan cannot show (the
+place's destination weights, its convention and how many follow it, its trips between spots:
+:func:`egonemo.sim.crowd.draw_style`; the direction of traffic is drawn per run by the crowd),
+from ``SeedSequence(cfg.seed, spawn_key=(3, location, run))``, which no recording uses. Pass
+``crowd_config`` to draw them from another distribution than the world's own (the oracle of a world
+recorded with one convention draws the convention as a model trained on all of them must).
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +25,7 @@ import numpy as np
 from egonemo.config import load_config
 from egonemo.data.motion import MOTION_SAMPLE_DTYPE
 from egonemo.errors import DataError
-from egonemo.sim.crowd import draw_style
+from egonemo.sim.crowd import CrowdConfig, draw_style
 from egonemo.sim.navigation import build_grid
 from egonemo.sim.world import (
     WORLD_CONFIG_FILE,
@@ -43,26 +51,33 @@ def rule_samples(
     cfg: SimulateConfig,
     spec: SequenceSpec,
     runs: int = 2,
-    duration_s: float = 120.0,
+    duration_s: float | None = None,
     sample_rate_hz: float = 3.0,
+    first_run: int = 0,
+    crowd_config: CrowdConfig | None = None,
 ) -> np.ndarray:
     """True motion samples (``MOTION_SAMPLE_DTYPE``, world frame) of fresh crowds at a place.
 
-    ``spec`` names the location (its layout and style are the recordings'); each run draws a
-    new crowd and robot from ``SeedSequence(cfg.seed, spawn_key=(3, location, run))``.
+    ``spec`` names the location (its layout is the recordings'); runs ``first_run`` …
+    ``first_run + runs − 1`` each draw a new style, crowd and robot (see the module docstring),
+    last ``duration_s`` (default: the recordings' own) after the world's warm-up, and draw from
+    ``crowd_config`` (default: the world's crowd config). Runs are independent, so batches
+    of runs pooled give the samples of one call with all of them.
     """
-    layout, loc_rng = location_layout(cfg, spec)
-    style = draw_style(layout, cfg.crowd, loc_rng)
-    grid = build_grid(layout, cfg.crowd.body_radius_m, cfg.crowd.grid_resolution_m)
+    crowd_cfg = crowd_config or cfg.crowd
+    run_cfg = replace(cfg, crowd=crowd_cfg)
+    layout, _ = location_layout(cfg, spec)
+    grid = build_grid(layout, crowd_cfg.body_radius_m, crowd_cfg.grid_resolution_m)
     dt = 1.0 / cfg.frame_rate_hz
     every = max(1, round(cfg.frame_rate_hz / sample_rate_hz))
-    n_frames = max(1, round(duration_s * cfg.frame_rate_hz))
+    n_frames = max(1, round((duration_s or cfg.duration_s) * cfg.frame_rate_hz))
     rows: list[np.ndarray] = []
-    for run in range(runs):
+    for run in range(first_run, first_run + runs):
         ss = np.random.SeedSequence(cfg.seed, spawn_key=(3, spec.location_index, run))
-        crowd_ss, robot_ss = ss.spawn(2)
+        style_ss, crowd_ss, robot_ss = ss.spawn(3)
+        style = draw_style(layout, crowd_cfg, np.random.default_rng(style_ss))
         robot, robot_vel, crowd = start_crowd(
-            cfg, layout, style, grid, n_frames, crowd_ss, robot_ss
+            run_cfg, layout, style, grid, n_frames, crowd_ss, robot_ss
         )
         for t in range(n_frames):
             if t > 0:

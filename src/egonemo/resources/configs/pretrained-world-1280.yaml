@@ -15,6 +15,15 @@ splits:
   test_known_fraction: 0.1
 crowd:
   max_walkers: 45
+  # world v2, the world these models were trained on (egonemo.sim.crowd.WORLD_V2): everyone
+  # keeps right, popularity from kind and width with 15 % noise, no direction of traffic
+  keep_side: right
+  style_noise: 0.15
+  traffic:
+    compliance_range: [1.0, 1.0]
+    direction_weights: [0.0, 0.0, 1.0]
+    direction_tilt_sigma: 0.0
+    shuttle_share_range: [0.0, 0.0]
   bursts:
     start_range_s: [0.0, 6.0]
 sensors:

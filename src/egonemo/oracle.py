@@ -1,0 +1,168 @@
+"""The converged layout oracle: the best any scan-only model could do in a synthetic world.
+
+A model that sees one scan of a place can know its layout at best. The **layout oracle**
+knows exactly that and nothing else: for every scored place it runs the simulator again on
+the place's layout alone (:func:`egonemo.sim.rule.rule_samples`: fresh crowds that redraw
+everything a scan cannot show, with the recordings' own length and warm-up, never the test
+recording), fits a site map (:func:`egonemo.yardsticks.fit_cell_map`, 1 m world cells, a tenth
+of its place-wide mixture in every cell, as it is used out of sample) to the pooled true
+motion, and scores it on the recordings as a model is scored (moving samples, cell-averaged
+NLL, mean over scans). Beside it stand the floor (what a model knows without looking) and the
+in-sample ceiling (a site map fitted to the test recording itself, which no model can know).
+
+Too few runs make the oracle look weak: its maps are then noisy, not its knowledge. So runs
+are pooled in doubling batches (5, 10, 20, …) until the share of the floor→ceiling gap it
+closes moves by less than ``tolerance`` (2 points) between two batches; the result says
+how many runs that took, and whether it got there before ``max_runs``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from egonemo.data.records import ScanRecord
+from egonemo.evaluate import moving_world_samples, score_scans, summarize
+from egonemo.field import MoDField
+from egonemo.provenance import place_of
+from egonemo.sim.crowd import CrowdConfig
+from egonemo.sim.rule import rule_samples
+from egonemo.sim.world import SequenceSpec, SimulateConfig, plan_dataset
+from egonemo.yardsticks import (
+    MOVING_MIN_SPEED_MPS,
+    BaseFrameView,
+    CellMap,
+    SpeedFloor,
+    fit_cell_map,
+    gap_closed,
+)
+
+#: The oracle's map is used out of sample: a tenth of the place-wide mixture in every cell.
+ORACLE_FALLBACK_WEIGHT = 0.1
+
+
+@dataclass(frozen=True)
+class OracleStep:
+    """The oracle after ``runs`` runs per place."""
+
+    runs: int
+    nll_moving: float
+    share: float
+    """Of the floor→ceiling gap, (floor − oracle) / (floor − ceiling), on the pooled scans."""
+
+
+@dataclass
+class OracleResult:
+    """A converged (or capped) layout oracle on a set of scans."""
+
+    floor: float
+    """Moving NLL of the floor (mean over scans)."""
+    ceiling: float
+    """Moving NLL of the in-sample ceiling."""
+    steps: list[OracleStep] = field(default_factory=list)
+    converged: bool = False
+    places: int = 0
+    scans: int = 0
+
+    @property
+    def oracle(self) -> float:
+        return self.steps[-1].nll_moving if self.steps else math.nan
+
+    @property
+    def share(self) -> float:
+        return self.steps[-1].share if self.steps else math.nan
+
+    @property
+    def runs(self) -> int:
+        return self.steps[-1].runs if self.steps else 0
+
+    def summary(self) -> str:
+        state = "converged" if self.converged else "not converged (capped)"
+        trail = ", ".join(f"{s.runs}: {s.share:.0%}" for s in self.steps)
+        return (
+            f"layout oracle {self.oracle:.2f} (floor {self.floor:.2f}, ceiling "
+            f"{self.ceiling:.2f}): {self.share:.0%} of floor→ceiling after {self.runs} runs "
+            f"per place, {state}; runs: share = {trail}"
+        )
+
+
+def _moving_nll(field_of: Callable[[ScanRecord], MoDField], records: list[ScanRecord]) -> float:
+    return summarize("", "", score_scans(field_of, records, only_moving=True)).nll_moving
+
+
+def _site_map(samples: np.ndarray, fallback_weight: float) -> CellMap:
+    moving = samples[samples["speed_mps"] >= MOVING_MIN_SPEED_MPS]
+    return fit_cell_map(
+        np.column_stack([moving["x"], moving["y"]]),
+        moving["speed_mps"],
+        moving["heading_rad"],
+        fallback_weight=fallback_weight,
+    )
+
+
+def converged_oracle(
+    cfg: SimulateConfig,
+    records: Sequence[ScanRecord],
+    floor: SpeedFloor,
+    *,
+    crowd_config: CrowdConfig | None = None,
+    first_runs: int = 5,
+    tolerance: float = 0.02,
+    max_runs: int = 320,
+    progress: Callable[[OracleStep], None] | None = None,
+) -> OracleResult:
+    """The layout oracle, floor and ceiling of ``records`` (scans of places of the world
+    ``cfg`` describes), runs doubled from ``first_runs`` until the share moves by less than
+    ``tolerance`` (or ``max_runs`` is reached). ``crowd_config`` is the distribution the
+    oracle draws what a scan cannot show from (default: the world's own)."""
+    specs, _ = plan_dataset(cfg)
+    spec_of: dict[str, SequenceSpec] = {}
+    for spec in specs:
+        spec_of.setdefault(spec.location, spec)
+    by_place: dict[str, list[ScanRecord]] = defaultdict(list)
+    for rec in records:
+        by_place[place_of(rec.sequence)].append(rec)
+    missing = sorted(p for p in by_place if p not in spec_of)
+    if missing:
+        raise ValueError(f"places not in this world's plan: {', '.join(missing[:3])}")
+    scored = [r for recs in by_place.values() for r in recs]
+    ceilings = {}
+    for place, recs in by_place.items():
+        xy, speed, heading = moving_world_samples(recs)
+        if len(speed):
+            ceilings[place] = fit_cell_map(xy, speed, heading)
+    scored = [r for r in scored if place_of(r.sequence) in ceilings]
+
+    def view(maps: dict[str, CellMap]) -> Callable[[ScanRecord], MoDField]:
+        return lambda r: BaseFrameView(maps[place_of(r.sequence)], r.world_T_base)
+
+    result = OracleResult(
+        floor=_moving_nll(lambda r: floor, scored),
+        ceiling=_moving_nll(view(ceilings), scored),
+        places=len(ceilings),
+        scans=len(scored),
+    )
+    pooled: dict[str, list[np.ndarray]] = {p: [] for p in ceilings}
+    runs, batch = 0, first_runs
+    while runs < max_runs:
+        batch = min(batch, max_runs - runs)
+        for place in pooled:
+            pooled[place].append(
+                rule_samples(cfg, spec_of[place], batch, first_run=runs, crowd_config=crowd_config)
+            )
+        runs += batch
+        maps = {p: _site_map(np.concatenate(s), ORACLE_FALLBACK_WEIGHT) for p, s in pooled.items()}
+        nll = _moving_nll(view(maps), scored)
+        step = OracleStep(runs, nll, gap_closed(nll, result.floor, result.ceiling))
+        result.steps.append(step)
+        if progress is not None:
+            progress(step)
+        if len(result.steps) >= 2 and abs(step.share - result.steps[-2].share) < tolerance:
+            result.converged = True
+            break
+        batch = runs  # double the pool
+    return result

@@ -18,7 +18,7 @@ from egonemo import plots
 from egonemo.config import config_to_yaml
 from egonemo.data.dataset import DatasetConfig, ScanRecordDataset
 from egonemo.data.records import ScanRecord
-from egonemo.evaluate import TABLE_HEADER, table_cells
+from egonemo.evaluate import SENSE_HEADER, TABLE_HEADER, sense_cells, table_cells
 from egonemo.geometry import invert, transform_points, transform_vectors
 from egonemo.provenance import place_of
 from egonemo.report import Report
@@ -221,6 +221,29 @@ def write_report(
         "`test_unknown`, which is both)."
     )
     rep.table(list(TABLE_HEADER), [table_cells(r) for r in nll_rows])
+
+    rep.heading("Sense and calibration of the moving samples", level=3)
+    rep.paragraph(
+        "A scan shows the axis along which people walk; which way they go along it is a "
+        "convention it cannot show. The heading marginal scores the headings alone against a "
+        "uniform heading's ln 2π = 1.84; turning every heading by π (the flip test) and the "
+        "map read symmetrised (each mode split half-and-half with its reverse) say how much "
+        "of a gain is axis and how much sense: a map worse than its own symmetrised reading "
+        "asserts a sense the recording does not have. A calibrated map has 50 % and 90 % of "
+        "the moving samples inside its central 50 % and 90 % heading regions (the plot below "
+        "draws every level)."
+    )
+    rep.table(list(SENSE_HEADER), [sense_cells(r) for r in nll_rows if r.num_moving])
+    curves = [
+        (f"{r.method} ({r.split})", r.heading_mass_counts)
+        for r in nll_rows
+        if r.heading_mass_counts
+    ]
+    if curves:
+        calibration, ax = plt.subplots(figsize=(5.5, 5.5))
+        plots.plot_reliability(ax, curves)
+        rep.figure(calibration, "reliability", "Heading calibration of the moving samples.")
+        plt.close(calibration)
 
     rep.heading("Trajectory prediction on the unknown locations")
     rep.paragraph(

@@ -41,6 +41,12 @@ PRETRAINED: dict[str, PretrainedModel] = {
         summary="CPU recipe, 14,020 steps on 320 synthetic places seen by 4 LiDAR rigs, then "
         "1,490 on 1,280 more read in a canonical frame (docs/pretrained.md)",
     ),
+    "egonemo-synth-v2": PretrainedModel(
+        file="egonemo-synth-v2.pt",
+        sha256="3598758ab26c09feadc647e7720fb09e30aa766f0a8d588b3ded8c9a74a75b75",
+        summary="egonemo-synth trained on world v2 (everyone keeps right): 14,020 steps on 320 "
+        "places, then 1,490 on 1,280 read in a canonical frame (docs/pretrained.md)",
+    ),
     "egonemo-synth-v1": PretrainedModel(
         file="egonemo-synth-v1.pt",
         sha256="b53038b335f8f53170c9b080f7bbc3a1240835ad140bd7ca770cafb2b704ad27",

@@ -17,6 +17,7 @@ from egonemo.baselines.nemo import NeMoConfig
 from egonemo.benchmark import BenchmarkConfig, run_benchmark
 from egonemo.benchmark import run as bench_run
 from egonemo.benchmark.runs import RunSpec, train_run
+from egonemo.evaluate import FLOOR
 from egonemo.model.estimator import save_checkpoint
 from egonemo.model.network import EgoNeMo
 from egonemo.sim.world import SimulateConfig, simulate_dataset
@@ -83,7 +84,14 @@ def test_every_table_with_finite_numbers_and_a_resume(
     cfg = quick_config(world, tmp_path / "bench")
     result = run_benchmark(cfg)
     keys = {t.key for t in result.tables}
-    assert {"existing", "presets", "reduced", "zones-nll", "zones-20", "inputs"} <= keys
+    assert {"existing", "presets", "sense", "reduced", "zones-nll", "zones-20", "inputs"} <= keys
+    sense = next(t for t in result.tables if t.key == "sense")
+    heading = [j for j, c in enumerate(sense.columns) if c.metric == "nll_heading_moving"]
+    assert heading and all(
+        sense.mean(FLOOR, j) == pytest.approx(math.log(2 * math.pi)) for j in heading
+    )  # the floor's heading is uniform
+    covers = [c for c in sense.columns if c.metric.startswith("heading_cover")]
+    assert {c.target for c in covers} == {0.5, 0.9} and all(c.percent for c in covers)
     assert "trajectories-test_unknown" in keys and "trajectories-known_star" in keys
     assert "occlusion" in keys or not any("static" in r for r in result.reused)
     existing = next(t for t in result.tables if t.key == "existing")

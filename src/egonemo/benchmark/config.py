@@ -11,7 +11,16 @@ from egonemo.config import ConfigError, check_number, check_numbers
 from egonemo.model.presets import PRESET_NAMES
 
 #: Every table ``egonemo benchmark`` can write, in the order of the report.
-TABLES = ("existing", "presets", "reduced", "zones", "inputs", "occlusion", "trajectories")
+TABLES = (
+    "existing",
+    "presets",
+    "sense",
+    "reduced",
+    "zones",
+    "inputs",
+    "occlusion",
+    "trajectories",
+)
 
 #: The paper's JRDB-Known* test sequences: known-location sequences with clear spatial
 #: overlaps with training sequences (the site-specific maps are scored on these).

@@ -596,6 +596,13 @@ def build_tables(ctx: Context, rows: list[Row]) -> list[tables.Table]:
             return str(r["method"])
         return None
 
+    def preset_row(r: Row) -> str | None:
+        if r["method"] in yard:
+            return str(r["method"])
+        if r.get("input") == "points" and r.get("training") == "full":
+            return PRESET_LABELS.get(str(r.get("preset")))
+        return None
+
     out: list[tables.Table] = []
     want = set(ctx.cfg.tables)
     if "existing" in want:
@@ -631,13 +638,36 @@ def build_tables(ctx: Context, rows: list[Row]) -> list[tables.Table]:
             nll_columns([s for s in present if s != "known_star"], [*nll3, ("gap_closed", "gap")]),
         )
 
-        def preset_row(r: Row) -> str | None:
-            if r["method"] in yard:
-                return str(r["method"])
-            if r.get("input") == "points" and r.get("training") == "full":
-                return PRESET_LABELS.get(str(r.get("preset")))
-            return None
-
+        out.append(tables.fill(t, _yardsticks_first(rows), preset_row, yard))
+    if "sense" in want:
+        t = tables.Table(
+            "sense",
+            "Sense and calibration of the moving samples (the presets, points input)",
+            "The moving NLL; the heading marginal alone (a uniform heading: ln 2π = 1.84); the "
+            "moving NLL with every heading turned by π (the flip test) and of the map read "
+            "symmetrised (each mode split with its reverse): a gain that survives "
+            "symmetrising is axis, the rest sense; the shares of moving samples inside the "
+            "central 50 % and 90 % heading regions (calibrated: 50 % and 90 %).",
+            [
+                tables.Column(
+                    f"{SPLIT_LABELS[s]} {label}",
+                    s,
+                    m,
+                    percent=m.startswith("heading_cover"),
+                    target={"heading_cover_50": 0.5, "heading_cover_90": 0.9}.get(m),
+                )
+                for s in present
+                if s != "known_star"
+                for m, label in (
+                    ("nll_moving", "moving"),
+                    ("nll_heading_moving", "heading"),
+                    ("nll_flipped_moving", "turned π"),
+                    ("nll_symmetrised_moving", "symmetrised"),
+                    ("heading_cover_50", "in 50 %"),
+                    ("heading_cover_90", "in 90 %"),
+                )
+            ],
+        )
         out.append(tables.fill(t, _yardsticks_first(rows), preset_row, yard))
     if "reduced" in want:
         t = tables.Table(

@@ -52,6 +52,11 @@ SPLIT_METRICS = (
     "heading_std_moving_deg",
     "heading_std_aligned_deg",
     "num_scans",
+    "nll_heading_moving",
+    "nll_flipped_moving",
+    "nll_symmetrised_moving",
+    "heading_cover_50",
+    "heading_cover_90",
 )
 
 

@@ -29,6 +29,8 @@ class Column:
     percent: bool = False
     """Show as a percentage (the share of the floor→ceiling gap closed)."""
     higher_is_better: bool = False
+    target: float | None = None
+    """Best is nearest this value (a calibration share: 0.5 or 0.9), not the lowest."""
 
 
 @dataclass
@@ -56,9 +58,14 @@ class Table:
 
     def best(self, col: int) -> str | None:
         """The method row with the best mean in column ``col`` (None when no method has one)."""
-        sign = -1.0 if self.columns[col].higher_is_better else 1.0
+        column = self.columns[col]
+        sign = -1.0 if column.higher_is_better else 1.0
+
+        def key(value: float) -> float:
+            return abs(value - column.target) if column.target is not None else sign * value
+
         scored = [
-            (sign * self.mean(r, col), r)
+            (key(self.mean(r, col)), r)
             for r in self.rows
             if r not in self.yardsticks and math.isfinite(self.mean(r, col))
         ]

@@ -5,7 +5,10 @@ world never used; cafe and doorway held out, four trained families beside them f
 training split), recorded by that set-up's LiDAR rig (same crowds, same robot: only the clouds
 differ), and scores the checkpoint on its held-out families with ``egonemo evaluate``'s
 code: cell NLL, 20° NLL, moving-sample NLL, floor, in-sample ceiling, share of the gap closed,
-heading std. Worlds are kept under ``--worlds`` and reused.
+heading std, the symmetrised reading, the heading marginal and the 50 % / 90 % heading-region
+coverage. The world is world v3 (what a scan cannot show drawn per place); ``--world-v2``
+records it as world v2 (everyone keeps right), the world of the figures made before v3.
+Worlds are kept under ``--worlds`` and reused (give ``--world-v2`` a folder of its own).
 
     NUMBA_NUM_THREADS=1 PYTHONPATH=src python benchmarks/pretrained_card.py \
         --checkpoint pretrained:egonemo-synth --worlds data/card-worlds [--out card.md]
@@ -20,6 +23,7 @@ from pathlib import Path
 from egonemo.config import load_config
 from egonemo.datasets import ensure_cache
 from egonemo.evaluate import CEILING, FLOOR, EvaluateConfig, SplitScore, evaluate
+from egonemo.sim import crowd
 from egonemo.sim.world import SimulateConfig, simulate_dataset
 
 SEED = 7
@@ -58,10 +62,14 @@ SETUPS: dict[str, list[str]] = {
 
 SPLIT = "test_unknown_families"
 
+WORLD_V2 = [*WORLD, *crowd.WORLD_V2]
+"""The card world as world v2 (everyone keeps right): the world of the figures made before
+world v3 (``--world-v2``)."""
 
-def world_for(folder: Path, overrides: list[str], workers: int) -> Path:
+
+def world_for(folder: Path, overrides: list[str], workers: int, v2: bool = False) -> Path:
     """Simulate (or reuse) the card world under one set-up."""
-    overrides = [f"out={folder}", f"workers={workers}", *WORLD, *overrides]
+    overrides = [f"out={folder}", f"workers={workers}", *(WORLD_V2 if v2 else WORLD), *overrides]
     simulate_dataset(load_config(SimulateConfig, overrides=overrides))
     return folder
 
@@ -74,7 +82,9 @@ def row(name: str, rows: list[SplitScore], method: str) -> str:
         f"| {name} | {ours.nll:.2f} | {ours.nll_fixed_heading:.2f} | {ours.nll_moving:.2f} "
         f"| {floor.nll_moving:.2f} | {ceiling.nll_moving:.2f} | {below:+.2f} "
         f"| {100 * ours.gap_closed:.0f} % | {ours.heading_std_moving_deg:.0f}° "
-        f"| {ours.heading_std_aligned_deg:.0f}° | {ours.num_scans} / {ours.num_moving} |"
+        f"| {ours.heading_std_aligned_deg:.0f}° | {ours.nll_symmetrised_moving:.2f} "
+        f"| {ours.nll_heading_moving:.2f} | {ours.heading_cover_50:.0%} / "
+        f"{ours.heading_cover_90:.0%} | {ours.num_scans} / {ours.num_moving} |"
     )
 
 
@@ -122,6 +132,9 @@ def main() -> None:
     )
     parser.add_argument("--out", type=Path, help="also write the table here (markdown)")
     parser.add_argument("--latency", action="store_true", help="also time estimate + 100 queries")
+    parser.add_argument(
+        "--world-v2", action="store_true", help="the card world as world v2 (everyone keeps right)"
+    )
     args = parser.parse_args()
     names = list(SETUPS)
     chosen = [names[int(i)] for i in args.setups] if args.setups else names
@@ -132,13 +145,14 @@ def main() -> None:
         "moving NLL (the target: ≥ 0.5 nat, gap ≥ 50 %).",
         "",
         "| sensor set-up | NLL | 20° NLL | moving NLL | floor | ceiling | below floor | gap "
-        "closed | heading std | aligned | scans / moving samples |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "closed | heading std | aligned | symmetrised | heading marginal (ln 2π = 1.84) | "
+        "in 50 % / 90 % region | scans / moving samples |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name in chosen:
         folder = args.worlds / f"setup-{names.index(name)}"
         start = time.perf_counter()
-        world_for(folder, SETUPS[name], args.workers)
+        world_for(folder, SETUPS[name], args.workers, args.world_v2)
         cache_dir = args.worlds / f"cache-{names.index(name)}"
         cache = ensure_cache(folder, cache_dir, workers=args.workers, progress=False)
         cfg = EvaluateConfig(

@@ -3,7 +3,8 @@
 - flow agreement: per location with two or more sequences, the weighted cosine of the per-cell
   (1 m) mean walking velocities of its first two sequences (moving samples, speed ≥ 0.3 m/s),
   its mean over locations and the same pooled over all their cells;
-- moving people inside the robot's 20 m × 20 m crop at every scan (median, 90th percentile);
+- labelled moving people inside the robot's 20 m × 20 m crop at every scan (median,
+  quartiles, 90th percentile);
 - the share of motion samples slower than 1 mm/s;
 - the families held out of training (test_unknown families never in train).
 
@@ -68,9 +69,11 @@ def main() -> None:
         f"median {np.nanmedian(all_agreement):.2f} over {len(all_agreement)} locations; "
         f"pooled over all their cells {pooled[0] / pooled[1]:.2f}"
     )
+    q1, median, q3, p90 = np.percentile(counts, [25, 50, 75, 90])
     print(
-        f"moving people in the 20 m crop per scan: median {np.median(counts):.0f}, "
-        f"p90 {np.percentile(counts, 90):.0f}, max {counts.max()} over {len(counts)} scans"
+        f"labelled moving people in the 20 m crop per scan: median {median:.0f} "
+        f"(quartiles {q1:.0f}–{q3:.0f}), p90 {p90:.0f}, max {counts.max()} over "
+        f"{len(counts)} scans"
     )
     print(f"samples slower than 1 mm/s: {share_below(every, 1e-3):.2%} of {len(every)}")
     print(f"families held out of training: {held_out or 'none'}")

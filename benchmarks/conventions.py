@@ -76,6 +76,7 @@ def oracle_for(cfg: SimulateConfig, cache: Path, store: Path, max_runs: int) -> 
         crowd_config=drawn,
         max_runs=max_runs,
         progress=lambda s: print(f"  oracle after {s.runs} runs: {s.share:.1%}", flush=True),
+        cache_dir=store.parent / "oracle-runs",  # the same runs serve every convention
     )
     atomic_write_text(store, json.dumps(dataclasses.asdict(result), indent=1) + "\n")
     return result

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -86,3 +87,20 @@ def test_oracle_refuses_scans_of_places_the_world_does_not_have() -> None:
     recs = [replace(_recording(cfg)[0], sequence="lab-03-2026-01-10_0")]
     with pytest.raises(ValueError, match="lab-03-2026-01-10"):
         converged_oracle(cfg, recs, SpeedFloor(1.0, 0.3))
+
+
+def test_oracle_runs_kept_on_disk_are_not_simulated_again(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    cfg = _world()
+    recs = _recording(cfg)
+    floor = SpeedFloor(1.2, 0.3)
+    first = converged_oracle(cfg, recs, floor, first_runs=1, max_runs=2, cache_dir=tmp_path)
+    assert len(list(tmp_path.rglob("*.npy"))) == 2  # runs 0-1 and 1-2 of the one place
+
+    def no_simulation(*args: object, **kwargs: object) -> None:
+        raise AssertionError("simulated again")
+
+    monkeypatch.setattr("egonemo.oracle.rule_samples", no_simulation)
+    again = converged_oracle(cfg, recs, floor, first_runs=1, max_runs=2, cache_dir=tmp_path)
+    assert again.steps == first.steps

@@ -18,20 +18,24 @@ how many runs that took, and whether it got there before ``max_runs``.
 
 from __future__ import annotations
 
+import dataclasses
+import io
 import math
 from collections import defaultdict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
+from egonemo.config import atomic_write_bytes, config_hash
 from egonemo.data.records import ScanRecord
 from egonemo.evaluate import moving_world_samples, score_scans, summarize
 from egonemo.field import MoDField
 from egonemo.provenance import place_of
 from egonemo.sim.crowd import CrowdConfig
 from egonemo.sim.rule import rule_samples
-from egonemo.sim.world import SequenceSpec, SimulateConfig, plan_dataset
+from egonemo.sim.world import SequenceSpec, SimulateConfig, plan_dataset, world_config
 from egonemo.yardsticks import (
     MOVING_MIN_SPEED_MPS,
     BaseFrameView,
@@ -104,6 +108,35 @@ def _site_map(samples: np.ndarray, fallback_weight: float) -> CellMap:
     )
 
 
+def _runs(
+    cfg: SimulateConfig,
+    spec: SequenceSpec,
+    batch: int,
+    first: int,
+    crowd_config: CrowdConfig | None,
+    cache_dir: str | Path | None,
+) -> np.ndarray:
+    """Runs ``first`` … ``first + batch − 1`` at a place, from ``cache_dir`` when kept there."""
+    if cache_dir is None:
+        return rule_samples(cfg, spec, batch, first_run=first, crowd_config=crowd_config)
+    crowd = crowd_config or cfg.crowd
+    key = config_hash(
+        dataclasses.replace(world_config(cfg), crowd=crowd, splits=SimulateConfig().splits)
+    )[:16]
+    path = Path(cache_dir) / key / f"{spec.location}-runs-{first}-{first + batch}.npy"
+    if path.is_file():
+        try:
+            cached: np.ndarray = np.load(path, allow_pickle=False)
+            return cached
+        except (OSError, ValueError):
+            pass  # a damaged file: simulate again
+    samples = rule_samples(cfg, spec, batch, first_run=first, crowd_config=crowd_config)
+    buffer = io.BytesIO()
+    np.save(buffer, samples, allow_pickle=False)
+    atomic_write_bytes(path, buffer.getvalue())
+    return samples
+
+
 def converged_oracle(
     cfg: SimulateConfig,
     records: Sequence[ScanRecord],
@@ -114,11 +147,18 @@ def converged_oracle(
     tolerance: float = 0.02,
     max_runs: int = 320,
     progress: Callable[[OracleStep], None] | None = None,
+    cache_dir: str | Path | None = None,
 ) -> OracleResult:
     """The layout oracle, floor and ceiling of ``records`` (scans of places of the world
     ``cfg`` describes), runs doubled from ``first_runs`` until the share moves by less than
     ``tolerance`` (or ``max_runs`` is reached). ``crowd_config`` is the distribution the
-    oracle draws what a scan cannot show from (default: the world's own)."""
+    oracle draws what a scan cannot show from (default: the world's own).
+
+    ``cache_dir`` keeps every batch of runs on disk (atomically, under the hash of what
+    they depend on: the world's layouts, the crowd config, the run indices), so a second
+    call, or one on another recording of the same places (the same world recorded with
+    another convention), simulates nothing again.
+    """
     specs, _ = plan_dataset(cfg)
     spec_of: dict[str, SequenceSpec] = {}
     for spec in specs:
@@ -151,9 +191,7 @@ def converged_oracle(
     while runs < max_runs:
         batch = min(batch, max_runs - runs)
         for place in pooled:
-            pooled[place].append(
-                rule_samples(cfg, spec_of[place], batch, first_run=runs, crowd_config=crowd_config)
-            )
+            pooled[place].append(_runs(cfg, spec_of[place], batch, runs, crowd_config, cache_dir))
         runs += batch
         maps = {p: _site_map(np.concatenate(s), ORACLE_FALLBACK_WEIGHT) for p, s in pooled.items()}
         nll = _moving_nll(view(maps), scored)

@@ -134,6 +134,8 @@ def test_a_packaged_config_is_found_by_name(tmp_path: Path) -> None:
     assert repo.read_bytes() == packaged.read_bytes()
     cfg = load_config(TrainConfig, "pretrained-canonical")
     assert cfg.run.init_from == "pretrained:egonemo-synth-v1"
+    # world v3's fine-tune starts from the model of world v2, kept under its own name
+    assert load_config(TrainConfig, "pretrained-v3").run.init_from == "pretrained:egonemo-synth-v2"
     # A file of that name in the working folder wins over the packaged one; a path is a path.
     local = tmp_path / "cpu-recipe.yaml"
     local.write_text("run:\n  max_epochs: 3\n")

@@ -81,7 +81,10 @@ def test_the_packaged_models_record_the_worlds_of_their_configs() -> None:
     assert len(first) == 249 and len(second) == 998  # 320 and 1,280 places, 2 of 15 held out
     assert packaged_places("egonemo-synth-v1") == first
     assert packaged_places("egonemo-synth-edge") == first
-    assert packaged_places("egonemo-synth") == sorted(set(first) | set(second))
+    assert packaged_places("egonemo-synth-v2") == sorted(set(first) | set(second))
+    third = world_training_places(CONFIGS / "pretrained-world-v3.yaml")
+    assert third == second  # world v3: the same layouts and splits, their traffic drawn anew
+    assert packaged_places("egonemo-synth") == sorted(set(first) | set(second) | set(third))
     assert all(key.startswith("synthetic-seed0/") for key in second)
     assert not any("/cafe-" in key or "/doorway-" in key for key in second)  # held out
 

@@ -37,9 +37,9 @@ class PretrainedModel(NamedTuple):
 PRETRAINED: dict[str, PretrainedModel] = {
     "egonemo-synth": PretrainedModel(
         file="egonemo-synth.pt",
-        sha256="3598758ab26c09feadc647e7720fb09e30aa766f0a8d588b3ded8c9a74a75b75",
-        summary="CPU recipe, 14,020 steps on 320 synthetic places seen by 4 LiDAR rigs, then "
-        "1,490 on 1,280 more read in a canonical frame (docs/pretrained.md)",
+        sha256="9d5acf67853f2356f849a5c690b62ae3093e2060f223079e27c62e66dc132ba8",
+        summary="egonemo-synth-v2 fine-tuned 2,978 steps on world v3 (1,280 places whose "
+        "conventions and traffic are drawn), read in a canonical frame (docs/pretrained.md)",
     ),
     "egonemo-synth-v2": PretrainedModel(
         file="egonemo-synth-v2.pt",

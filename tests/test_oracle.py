@@ -65,7 +65,9 @@ def test_oracle_runs_double_until_the_share_settles_and_sits_between_floor_and_c
     moving = recs[0].sample_speed_mps[recs[0].sample_speed_mps >= 0.3]
     floor = SpeedFloor.fit(moving)
     seen = []
-    result = converged_oracle(cfg, recs, floor, first_runs=2, tolerance=0.5, progress=seen.append)
+    result = converged_oracle(
+        cfg, recs, floor, first_runs=2, tolerance=0.5, min_runs=4, progress=seen.append
+    )
     assert [s.runs for s in result.steps] == [2, 4]  # doubled once, then moved < 50 points
     assert result.converged and result.runs == 4 and seen == result.steps
     assert result.places == 1 and result.scans == 1
@@ -76,6 +78,9 @@ def test_oracle_runs_double_until_the_share_settles_and_sits_between_floor_and_c
     )
     assert "runs per place, converged" in result.summary()
     capped = converged_oracle(cfg, recs, floor, first_runs=1, tolerance=0.0, max_runs=3)
+    # a share that settles early does not stop the runs before min_runs
+    early = converged_oracle(cfg, recs, floor, first_runs=1, tolerance=1.0, min_runs=4, max_runs=8)
+    assert [s.runs for s in early.steps] == [1, 2, 4] and early.converged
     assert [s.runs for s in capped.steps] == [1, 2, 3] and not capped.converged
     assert math.isfinite(capped.oracle)
 
@@ -95,12 +100,16 @@ def test_oracle_runs_kept_on_disk_are_not_simulated_again(
     cfg = _world()
     recs = _recording(cfg)
     floor = SpeedFloor(1.2, 0.3)
-    first = converged_oracle(cfg, recs, floor, first_runs=1, max_runs=2, cache_dir=tmp_path)
+    first = converged_oracle(
+        cfg, recs, floor, first_runs=1, max_runs=2, min_runs=1, cache_dir=tmp_path
+    )
     assert len(list(tmp_path.rglob("*.npy"))) == 2  # runs 0-1 and 1-2 of the one place
 
     def no_simulation(*args: object, **kwargs: object) -> None:
         raise AssertionError("simulated again")
 
     monkeypatch.setattr("egonemo.oracle.rule_samples", no_simulation)
-    again = converged_oracle(cfg, recs, floor, first_runs=1, max_runs=2, cache_dir=tmp_path)
+    again = converged_oracle(
+        cfg, recs, floor, first_runs=1, max_runs=2, min_runs=1, cache_dir=tmp_path
+    )
     assert again.steps == first.steps

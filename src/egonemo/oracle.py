@@ -12,8 +12,9 @@ in-sample ceiling (a site map fitted to the test recording itself, which no mode
 
 Too few runs make the oracle look weak: its maps are then noisy, not its knowledge. So runs
 are pooled in doubling batches (5, 10, 20, …) until the share of the floor→ceiling gap it
-closes moves by less than ``tolerance`` (2 points) between two batches; the result says
-how many runs that took, and whether it got there before ``max_runs``.
+closes moves by less than ``tolerance`` (2 points) between two batches, with at least
+``min_runs`` (40) pooled; the result says how many runs that took, and whether it got there
+before ``max_runs``.
 """
 
 from __future__ import annotations
@@ -145,13 +146,16 @@ def converged_oracle(
     crowd_config: CrowdConfig | None = None,
     first_runs: int = 5,
     tolerance: float = 0.02,
+    min_runs: int = 40,
     max_runs: int = 320,
     progress: Callable[[OracleStep], None] | None = None,
     cache_dir: str | Path | None = None,
 ) -> OracleResult:
     """The layout oracle, floor and ceiling of ``records`` (scans of places of the world
     ``cfg`` describes), runs doubled from ``first_runs`` until the share moves by less than
-    ``tolerance`` (or ``max_runs`` is reached). ``crowd_config`` is the distribution the
+    ``tolerance`` with at least ``min_runs`` pooled (few runs can agree by chance: on the card
+    world 5 and 10 runs per place moved by 1.9 points, and 320 closed 27 more), or
+    ``max_runs`` is reached. ``crowd_config`` is the distribution the
     oracle draws what a scan cannot show from (default: the world's own).
 
     ``cache_dir`` keeps every batch of runs on disk (atomically, under the hash of what
@@ -199,7 +203,8 @@ def converged_oracle(
         result.steps.append(step)
         if progress is not None:
             progress(step)
-        if len(result.steps) >= 2 and abs(step.share - result.steps[-2].share) < tolerance:
+        settled = len(result.steps) >= 2 and abs(step.share - result.steps[-2].share) < tolerance
+        if settled and runs >= min_runs:
             result.converged = True
             break
         batch = runs  # double the pool

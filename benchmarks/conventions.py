@@ -27,7 +27,7 @@ import sys
 import time
 from pathlib import Path
 
-from egonemo.config import atomic_write_text, load_config
+from egonemo.config import atomic_write_text
 from egonemo.datasets import ensure_cache
 from egonemo.evaluate import (
     CEILING,
@@ -40,19 +40,19 @@ from egonemo.evaluate import (
     write_csv,
 )
 from egonemo.oracle import OracleResult, OracleStep, converged_oracle
-from egonemo.sim.world import SimulateConfig, simulate_dataset
+from egonemo.sim.rule import load_world_config
+from egonemo.sim.world import SimulateConfig
 
 sys.path.insert(0, str(Path(__file__).parent))
-from pretrained_card import SPLIT, WORLD
+from pretrained_card import SPLIT, world_for
 
 CONVENTIONS = ("right", "left", "none")
 
 
 def world(folder: Path, convention: str, workers: int) -> SimulateConfig:
-    overrides = [f"out={folder}", f"workers={workers}", *WORLD, f"crowd.keep_side={convention}"]
-    cfg = load_config(SimulateConfig, overrides=overrides)
-    simulate_dataset(cfg)
-    return cfg
+    """The card world recorded with one convention (simulated, or reused), and its config."""
+    world_for(folder, [f"crowd.keep_side={convention}"], workers)
+    return load_world_config(folder)
 
 
 def oracle_for(cfg: SimulateConfig, cache: Path, store: Path, max_runs: int) -> OracleResult:

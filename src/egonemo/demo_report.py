@@ -234,11 +234,7 @@ def write_report(
         "draws every level)."
     )
     rep.table(list(SENSE_HEADER), [sense_cells(r) for r in nll_rows if r.num_moving])
-    curves = [
-        (f"{r.method} ({r.split})", r.heading_mass_counts)
-        for r in nll_rows
-        if r.heading_mass_counts
-    ]
+    curves = plots.reliability_curves(nll_rows)
     if curves:
         calibration, ax = plt.subplots(figsize=(5.5, 5.5))
         plots.plot_reliability(ax, curves)

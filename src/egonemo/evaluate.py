@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import csv
 import math
+import typing
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,8 +30,9 @@ from egonemo.config import atomic_write_text
 from egonemo.data.records import ScanRecord
 from egonemo.data.splits import UNKNOWN_PARTS
 from egonemo.errors import EgonemoError
-from egonemo.field import MoDField
+from egonemo.field import MoDField, mixture_log_prob
 from egonemo.geometry import wrap_angle
+from egonemo.mixture import SWGMM
 from egonemo.model.ensemble import rotation_angles
 from egonemo.model.evaluation import PaperNLL, cell_averaged_nll, paper_nll
 from egonemo.provenance import place_of
@@ -40,14 +42,14 @@ from egonemo.yardsticks import (
     BaseFrameView,
     CellMap,
     SpeedFloor,
-    Symmetrised,
     aligned_flow,
-    field_heading_log_prob,
     fit_cell_map,
     gap_closed,
     heading_hdr_mass,
+    heading_log_prob,
     heading_spread_deg,
     reliability,
+    symmetrised_mixture,
 )
 
 
@@ -169,14 +171,16 @@ def score_scans(
         if len(central):
             mover = moving_field_of(rec) if moving_field_of is not None else field
             fast = nll(mover, central)
+            mixtures = mover.query(rec.sample_xy[central])  # once, for every figure below
             sense = sense_and_calibration(
                 mover,
                 rec.sample_xy[central],
                 rec.sample_speed_mps[central],
                 rec.sample_heading_rad[central],
                 floor_log_prob,
+                mixtures,
             )
-            spreads = heading_spread_deg(mover.query(rec.sample_xy[central]))
+            spreads = heading_spread_deg(mixtures)
             spread = float(np.mean(spreads))
             aligned = aligned_flow(rec.sample_xy[central], rec.sample_heading_rad[central])
             if aligned.any():
@@ -217,26 +221,32 @@ def sense_and_calibration(
     speed_mps: np.ndarray,
     heading_rad: np.ndarray,
     floor_log_prob: float | None = None,
+    mixtures: SWGMM | None = None,
 ) -> Sense:
     """The heading-marginal NLL, the flip test, the symmetrised NLL (all cell-averaged as the
-    paper's NLL) and the counts of heading masses of samples at ``xy`` (N, 2)."""
+    paper's NLL) and the counts of heading masses of samples at ``xy`` (N, 2).
+
+    ``mixtures`` is ``field.query(xy)`` where the caller has it already (it is queried once
+    otherwise); the flip test goes through ``field.log_prob``, as every NLL does.
+    """
 
     def cell(log_p: np.ndarray) -> float:
         if floor_log_prob is not None:
             log_p = np.maximum(log_p, floor_log_prob)
         return cell_averaged_nll(xy, -log_p).value
 
-    flipped = wrap_angle(heading_rad + math.pi)
-    counts: tuple[int, ...] = ()
-    if not getattr(field, "uniform_heading", False):
-        mass = heading_hdr_mass(field.query(xy), heading_rad)
-        hist = np.histogram(mass, bins=RELIABILITY_BINS, range=(0.0, 1.0))[0]
-        counts = tuple(int(c) for c in hist)
+    flipped = np.asarray(field.log_prob(xy, speed_mps, wrap_angle(heading_rad + math.pi)))
+    if getattr(field, "uniform_heading", False):  # exact: nothing to split, nothing to cover
+        own = np.asarray(field.log_prob(xy, speed_mps, heading_rad))
+        return Sense(math.log(2 * math.pi), cell(flipped), cell(own), ())
+    mix = field.query(xy) if mixtures is None else mixtures
+    mass = heading_hdr_mass(mix, heading_rad)
+    hist = np.histogram(mass, bins=RELIABILITY_BINS, range=(0.0, 1.0))[0]
     return Sense(
-        cell(field_heading_log_prob(field, xy, heading_rad)),
-        cell(np.asarray(field.log_prob(xy, speed_mps, flipped))),
-        cell(np.asarray(Symmetrised(field).log_prob(xy, speed_mps, heading_rad))),
-        counts,
+        cell(heading_log_prob(mix, heading_rad)),
+        cell(flipped),
+        cell(mixture_log_prob(symmetrised_mixture(mix), speed_mps, heading_rad)),
+        tuple(int(c) for c in hist),
     )
 
 
@@ -417,25 +427,24 @@ def read_csv(path: str | Path) -> list[SplitScore]:
         raise EgonemoError(f"{path}: cannot read ({exc.strerror})") from exc
     reader = csv.DictReader(text.splitlines())
     defaults = SplitScore._field_defaults
+    kinds = typing.get_type_hints(SplitScore)
     rows = []
     for n, raw in enumerate(reader, start=2):
         values: dict[str, Any] = {}
         try:
             for name in SplitScore._fields:
-                if name not in raw or raw[name] is None:
+                cell = raw.get(name)
+                if cell is None:
                     if name in defaults:
                         continue
                     raise KeyError(name)
-                cell = raw[name]
-                kind = SplitScore.__annotations__[name]
-                if name in ("method", "split"):
+                kind = kinds[name]
+                if kind is str:
                     values[name] = cell
-                elif "tuple" in str(kind):
+                elif typing.get_origin(kind) is tuple:
                     values[name] = tuple(int(c) for c in cell.split())
-                elif kind in ("int", int):
-                    values[name] = int(cell)
                 else:
-                    values[name] = float(cell)
+                    values[name] = kind(cell)
         except (KeyError, ValueError) as exc:
             raise EgonemoError(
                 f"{path}, line {n}: expected a table written by egonemo evaluate --out "

@@ -21,7 +21,7 @@ from __future__ import annotations
 import csv
 import math
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -32,6 +32,9 @@ from matplotlib.colors import Colormap
 
 from egonemo.data.grid import CROP_EXTENT
 from egonemo.field import MoDField
+
+if TYPE_CHECKING:
+    from egonemo.evaluate import SplitScore
 
 Extent = tuple[float, float, float, float]
 """``(x_min, x_max, y_min, y_max)`` in metres, base frame."""
@@ -514,6 +517,18 @@ def plot_training_curves(
     if title:
         ax.set_title(title)
     return ax
+
+
+def reliability_curves(
+    rows: list[SplitScore], split: str | None = None
+) -> list[tuple[str, tuple[int, ...]]]:
+    """``(label, counts)`` of every row with heading masses (on ``split`` if given), for
+    :func:`plot_reliability`; the floor has none."""
+    return [
+        (f"{r.method} ({r.split})", r.heading_mass_counts)
+        for r in rows
+        if r.heading_mass_counts and (split is None or r.split == split)
+    ]
 
 
 def plot_reliability(ax: Axes, rows: list[tuple[str, tuple[int, ...]]]) -> Axes:

@@ -571,14 +571,19 @@ def _trajectories(
 # --------------------------------------------------------------------------- tables
 
 
+#: Metrics whose best value is a target rather than the lowest (calibration shares).
+COLUMN_TARGETS = {"heading_cover_50": 0.5, "heading_cover_90": 0.9}
+
+
 def nll_columns(splits: list[str], metrics: list[tuple[str, str]]) -> list[tables.Column]:
     return [
         tables.Column(
             f"{SPLIT_LABELS[s]} {label}",
             s,
             m,
-            percent=m == "gap_closed",
+            percent=m == "gap_closed" or m in COLUMN_TARGETS,
             higher_is_better=m == "gap_closed",
+            target=COLUMN_TARGETS.get(m),
         )
         for s in splits
         for m, label in metrics
@@ -648,25 +653,17 @@ def build_tables(ctx: Context, rows: list[Row]) -> list[tables.Table]:
             "symmetrised (each mode split with its reverse): a gain that survives "
             "symmetrising is axis, the rest sense; the shares of moving samples inside the "
             "central 50 % and 90 % heading regions (calibrated: 50 % and 90 %).",
-            [
-                tables.Column(
-                    f"{SPLIT_LABELS[s]} {label}",
-                    s,
-                    m,
-                    percent=m.startswith("heading_cover"),
-                    target={"heading_cover_50": 0.5, "heading_cover_90": 0.9}.get(m),
-                )
-                for s in present
-                if s != "known_star"
-                for m, label in (
+            nll_columns(
+                [s for s in present if s != "known_star"],
+                [
                     ("nll_moving", "moving"),
                     ("nll_heading_moving", "heading"),
                     ("nll_flipped_moving", "turned π"),
                     ("nll_symmetrised_moving", "symmetrised"),
                     ("heading_cover_50", "in 50 %"),
                     ("heading_cover_90", "in 90 %"),
-                )
-            ],
+                ],
+            ),
         )
         out.append(tables.fill(t, _yardsticks_first(rows), preset_row, yard))
     if "reduced" in want:

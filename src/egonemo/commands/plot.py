@@ -302,10 +302,7 @@ def _run_reliability(args: argparse.Namespace) -> int:
     cfg = resolve_config(FigureConfig, args)
     out, fmt = _output(args)
     curves = [
-        (f"{r.method} ({r.split})", r.heading_mass_counts)
-        for table in args.tables
-        for r in read_csv(table)
-        if r.heading_mass_counts and (args.split is None or r.split == args.split)
+        c for table in args.tables for c in plots.reliability_curves(read_csv(table), args.split)
     ]
     if not curves:
         raise EgonemoError(
